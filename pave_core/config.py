@@ -1,0 +1,129 @@
+"""Validated parameters (params.yaml) and per-stage config hashes.
+
+params.yaml has one section per stage, as in DVC's example projects. Every model forbids unknown
+keys, so a typo stops the stage instead of silently falling back to a default. A stage's config
+hash is the sha256 of the canonical JSON of exactly the sections it reads, after validation and
+defaults, so a change to an unrelated section never invalidates its artifacts.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Sequence
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from pave_core.artifacts import sha256_json
+
+
+class ConfigError(ValueError):
+    """Invalid params: the message names the file and the offending key."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SimParams(_Section):
+    tasks: list[str] = Field(
+        default=["Lift", "Stack", "PickPlaceCan"], min_length=1,
+        description="robosuite Panda tasks the whole loop runs on.",
+    )
+    image_size: int = Field(
+        default=64, ge=16, le=512,
+        description="Square camera resolution for both views; the encoder's crop size must match.",
+    )
+    horizon: dict[str, int] = Field(
+        default_factory=dict,
+        description="Per-task override of M_task (max episode steps; also C_fail, paper sec. 3.2).",
+    )
+
+    @field_validator("tasks")
+    @classmethod
+    def _known_tasks(cls, tasks: list[str]) -> list[str]:
+        for name in tasks:
+            _check_task(name)
+        if len(set(tasks)) != len(tasks):
+            raise ValueError(f"tasks listed twice: {tasks}")
+        return tasks
+
+    @field_validator("horizon")
+    @classmethod
+    def _known_horizons(cls, horizon: dict[str, int]) -> dict[str, int]:
+        for name, steps in horizon.items():
+            _check_task(name)
+            if steps < 1:
+                raise ValueError(f"horizon of {name} must be >= 1, got {steps}")
+        return horizon
+
+    def task_horizon(self, task: str) -> int:
+        from pave_core.sim.tasks import get_task
+
+        return self.horizon.get(task, get_task(task).horizon)
+
+
+def _check_task(name: str) -> None:
+    from pave_core.sim.tasks import get_task
+
+    get_task(name)  # its UnknownTaskError is a ValueError, so pydantic reports it under the key
+
+
+class CollectDemoParams(_Section):
+    episodes_per_task: int = Field(default=50, ge=1, le=100_000, description="Scripted demos per task.")
+    workers: int = Field(default=2, ge=1, le=64, description="Simulator worker processes.")
+
+
+class Params(_Section):
+    rounds: int = Field(default=3, ge=0, le=50, description="Evolution rounds after the base actor.")
+    sim: SimParams = SimParams()
+    collect_demo: CollectDemoParams = CollectDemoParams()
+
+
+def _format_error(source: str, err: ValidationError) -> str:
+    first = err.errors()[0]
+    key = ".".join(str(part) for part in first["loc"]) or "(top level)"
+    message = first["msg"].removeprefix("Value error, ")
+    if first["type"] not in ("extra_forbidden", "missing") and "input" in first:
+        message += f" (got {first['input']!r})"
+    if first["type"] == "extra_forbidden":
+        message = "unknown key"
+    more = len(err.errors()) - 1
+    return f"{source}: {key}: {message}" + (f" (and {more} more problems)" if more else "")
+
+
+def parse_params(raw: dict[str, Any], source: str = "params") -> Params:
+    try:
+        return Params.model_validate(raw)
+    except ValidationError as err:
+        raise ConfigError(_format_error(source, err)) from None
+
+
+def load_params(path: Path | str = "params.yaml") -> Params:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: params file not found")
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML ({err})".replace("\n", " ")) from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: top level must be a mapping")
+    return parse_params(raw, str(path))
+
+
+def section_values(params: Params, keys: Sequence[str]) -> dict[str, Any]:
+    """The validated values of dotted keys (``"sim"``, ``"collect_demo.workers"``)."""
+    dumped = params.model_dump(mode="json")
+    values = {}
+    for key in keys:
+        node: Any = dumped
+        for part in key.split("."):
+            node = node[part]
+        values[key] = node
+    return values
+
+
+def config_hash(params: Params, keys: Sequence[str]) -> str:
+    """sha256 of exactly the params a stage reads (canonical JSON, defaults filled in)."""
+    return sha256_json(section_values(params, sorted(keys)))

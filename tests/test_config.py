@@ -1,0 +1,51 @@
+import pytest
+import yaml
+
+from pave_core.config import ConfigError, config_hash, load_params, parse_params
+
+
+def _error(raw):
+    with pytest.raises(ConfigError) as info:
+        parse_params(raw, "params.yaml")
+    return str(info.value)
+
+
+def test_repo_params_and_smoke_profile_validate():
+    for path in ("params.yaml", "profiles/smoke.yaml"):
+        load_params(path)
+
+
+def test_unknown_key_is_named():
+    assert _error({"collect_demo": {"episodes_per_tsk": 3}}) == \
+        "params.yaml: collect_demo.episodes_per_tsk: unknown key"
+    assert _error({"colect_demo": {}}).startswith("params.yaml: colect_demo: unknown key")
+
+
+def test_wrong_type_and_out_of_range_are_named():
+    assert _error({"sim": {"image_size": "big"}}).startswith("params.yaml: sim.image_size:")
+    message = _error({"collect_demo": {"workers": 0}})
+    assert message.startswith("params.yaml: collect_demo.workers:") and "0" in message
+
+
+def test_unknown_task_is_named():
+    message = _error({"sim": {"tasks": ["Lift", "Lfit"]}})
+    assert message.startswith("params.yaml: sim.tasks: unknown task 'Lfit'") and "PickPlaceCan" in message
+    assert "Lfit" in _error({"sim": {"horizon": {"Lfit": 10}}})
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(ConfigError, match="params file not found"):
+        load_params(tmp_path / "none.yaml")
+    (tmp_path / "p.yaml").write_text("sim: [unclosed")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_params(tmp_path / "p.yaml")
+
+
+def test_hash_covers_exactly_the_sections_read(tmp_path):
+    base = parse_params({})
+    more_demos = parse_params({"collect_demo": {"episodes_per_task": 7}})
+    assert config_hash(base, ["sim"]) == config_hash(more_demos, ["sim"])
+    assert config_hash(base, ["sim", "collect_demo"]) != config_hash(more_demos, ["sim", "collect_demo"])
+    # defaults written out or left implicit hash the same
+    explicit = parse_params(yaml.safe_load("sim: {image_size: 64}"))
+    assert config_hash(base, ["sim"]) == config_hash(explicit, ["sim"])
