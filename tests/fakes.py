@@ -1,0 +1,90 @@
+"""A tiny deterministic stand-in simulator, so collection mechanics are tested in seconds."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FakeObservation:
+    agentview: np.ndarray
+    wrist: np.ndarray
+    eef_pos: np.ndarray
+    eef_quat: np.ndarray
+    gripper_qpos: np.ndarray
+    object_pos: np.ndarray
+
+
+@dataclass(frozen=True)
+class FakeStep:
+    observation: FakeObservation
+    reward: float
+    success: bool
+
+
+class FakeEnv:
+    """Succeeds after ``3 + init_state_id % 4`` steps, unless ``init_state_id`` is in ``never``;
+    returns a NaN observation at step ``nan_at`` for ids in ``nan_ids``."""
+
+    def __init__(self, spec: "FakeEnvSpec") -> None:
+        self.spec = spec
+
+    def _observation(self) -> FakeObservation:
+        rng = np.random.default_rng([self.state, self.t])
+        size = self.spec.image_size
+        pos = rng.normal(size=3)
+        if self.state in self.spec.nan_ids and self.t == self.spec.nan_at:
+            pos[0] = np.nan
+        return FakeObservation(
+            agentview=rng.integers(0, 256, (size, size, 3), dtype=np.uint8),
+            wrist=rng.integers(0, 256, (size, size, 3), dtype=np.uint8),
+            eef_pos=pos, eef_quat=np.array([0.0, 0.0, 0.0, 1.0]), gripper_qpos=rng.normal(size=2),
+            object_pos=rng.normal(size=3))
+
+    def reset(self, init_state_id: int) -> FakeObservation:
+        self.state, self.t = init_state_id, 0
+        return self._observation()
+
+    def step(self, action: np.ndarray) -> FakeStep:
+        time.sleep(self.spec.step_seconds)
+        self.t += 1
+        success = self.state not in self.spec.never and self.t >= 3 + self.state % 4
+        return FakeStep(self._observation(), float(success), success)
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class FakeEnvSpec:
+    image_size: int = 8
+    step_seconds: float = 0.0
+    never: frozenset = frozenset()
+    nan_ids: frozenset = frozenset()
+    nan_at: int = 2
+
+    def build(self, task: str) -> FakeEnv:
+        return FakeEnv(self)
+
+
+class FakeController:
+    action_source = "expert"
+    policy_version = "fake-expert"
+
+    def reset(self, observation) -> None:
+        self.t = 0
+
+    def act(self, observation) -> np.ndarray:
+        self.t += 1
+        return np.tanh(np.arange(7, dtype=np.float32) * 0.1 * self.t)
+
+
+@dataclass(frozen=True)
+class FakeControllerSpec:
+    policy_version: str = "fake-expert"
+
+    def build(self, task: str) -> FakeController:
+        return FakeController()
