@@ -1,0 +1,288 @@
+"""Parallel, resumable episode collection into a collection artifact (episodes + manifest).
+
+Episodes are independent jobs (task, init_state_id): a job's bytes depend only on the job, the
+controller and the params, never on which worker ran it or in what order, so any number of
+workers gives byte-identical artifacts. Finished episodes land in a staging directory next to the
+destination (outside any DVC output, which DVC deletes before a rerun); a rerun after a kill
+re-reads them, keeps those that are complete and made with the same config hash, and collects the
+rest. Only when every job is done is the artifact assembled (hard links, no copy) and renamed
+into place.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+from tqdm import tqdm
+
+from pave_core.artifacts import Artifact, ArtifactWriter, sha256_file
+from pave_core.episodes.manifest import MANIFEST_FILE, write_manifest
+from pave_core.episodes.mcap_episode import CorruptEpisodeError, EpisodeMeta, EpisodeWriter, read_episode
+
+EPISODES_DIR = "episodes"
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    task: str
+    init_state_id: int
+    split: str
+    round: int
+
+    @property
+    def episode_id(self) -> str:
+        return f"r{self.round}-{self.task}-{self.init_state_id:07d}"
+
+
+class Controller(Protocol):
+    action_source: str
+    policy_version: str
+
+    def reset(self, observation) -> None: ...
+
+    def act(self, observation) -> np.ndarray: ...
+
+
+class ControllerSpec(Protocol):
+    """A picklable recipe for a controller, built once per task inside each worker."""
+
+    policy_version: str
+
+    def build(self, task: str) -> Controller: ...
+
+
+@dataclass(frozen=True)
+class ExpertSpec:
+    policy_version: str = "expert"
+
+    def build(self, task: str) -> Controller:
+        from pave_core.sim.experts import make_expert
+
+        expert = make_expert(task)
+        expert.action_source = "expert"
+        expert.policy_version = self.policy_version
+        return expert
+
+
+class EnvSpec(Protocol):
+    """A picklable recipe for a simulator, built inside each worker (perturbed ones later)."""
+
+    image_size: int
+
+    def build(self, task: str): ...
+
+
+@dataclass(frozen=True)
+class SimEnvSpec:
+    image_size: int = 64
+
+    def build(self, task: str):
+        from pave_core.sim.env import make_env
+
+        return make_env(task, image_size=self.image_size)
+
+
+@dataclass(frozen=True)
+class CollectSettings:
+    env: EnvSpec
+    horizons: dict[str, int]  # task -> max steps (M_task)
+    config_hash: str
+
+
+def _finite(*arrays: np.ndarray) -> bool:
+    return all(np.all(np.isfinite(np.asarray(a, dtype=np.float64))) for a in arrays)
+
+
+def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectSettings, path: Path) -> EpisodeMeta:
+    """Roll one episode out and write it. An environment error or a non-finite action or
+    observation ends it as ``censored`` at the last good observation (kept, never trained on)."""
+    from pave_core.sim.tasks import get_task
+
+    writer = EpisodeWriter(path)
+    outcome, steps = "failure", 0
+    try:
+        try:
+            observation = env.reset(job.init_state_id)
+            controller.reset(observation)
+        except Exception:
+            writer.abort()
+            raise
+        writer.add_observation(observation)
+        for _ in range(settings.horizons[job.task]):
+            try:
+                action = np.asarray(controller.act(observation), dtype=np.float32)
+                if action.shape != (7,) or not _finite(action):
+                    outcome = "censored"
+                    break
+                result = env.step(np.clip(action, -1.0, 1.0))
+            except Exception:  # a simulator instability is data about the run, not a crash
+                outcome = "censored"
+                break
+            obs = result.observation
+            if not _finite(obs.eef_pos, obs.eef_quat, obs.gripper_qpos, obs.object_pos, result.reward):
+                outcome = "censored"
+                break
+            writer.add_step(np.clip(action, -1.0, 1.0), result.reward, result.success,
+                            controller.action_source, controller.policy_version)
+            writer.add_observation(obs)
+            observation = obs
+            steps += 1
+            if result.success:
+                outcome = "success"
+                break
+        meta = EpisodeMeta(
+            episode_id=job.episode_id, task=job.task, instruction=get_task(job.task).instruction,
+            init_state_id=job.init_state_id, split=job.split, round=job.round,
+            policy_version=controller.policy_version, action_source=controller.action_source,
+            outcome=outcome, length=steps, config_hash=settings.config_hash,
+            image_size=settings.env.image_size)
+        writer.finish(meta)
+        return meta
+    except BaseException:
+        writer.abort()
+        raise
+
+
+class _Worker:
+    """Per-process state: one simulator and controller at a time, rebuilt when the task changes."""
+
+    def __init__(self, spec: ControllerSpec, settings: CollectSettings, staging: Path) -> None:
+        self.spec, self.settings, self.staging = spec, settings, staging
+        self.task: str | None = None
+        self.env = None
+        self.controller: Controller | None = None
+
+    def __call__(self, job: EpisodeJob) -> EpisodeMeta:
+        if job.task != self.task:
+            if self.env is not None:
+                self.env.close()
+            self.env = self.settings.env.build(job.task)
+            self.controller = self.spec.build(job.task)
+            self.task = job.task
+        path = self.staging / EPISODES_DIR / f"{job.episode_id}.mcap"
+        return run_episode(self.env, self.controller, job, self.settings, path)
+
+
+_WORKER: _Worker | None = None
+
+
+def _init_worker(spec: ControllerSpec, settings: CollectSettings, staging: Path) -> None:
+    global _WORKER
+    # Simulator and torch share two cores: one torch thread, and idle OpenMP threads that sleep.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    _WORKER = _Worker(spec, settings, staging)
+
+
+def _run_job(job: EpisodeJob) -> EpisodeMeta:
+    assert _WORKER is not None
+    return _WORKER(job)
+
+
+def staging_dir(dest: Path, config_hash: str) -> Path:
+    return dest.parent / ".staging" / f"{dest.name}-{config_hash[:16]}"
+
+
+def _finished_episode(path: Path, config_hash: str) -> EpisodeMeta | None:
+    """An episode left by an earlier, killed run: reused only if complete and from the same params."""
+    if not path.is_file():
+        return None
+    try:
+        meta = read_episode(path).meta
+    except CorruptEpisodeError:
+        path.unlink()
+        return None
+    if meta.config_hash != config_hash:
+        path.unlink()
+        return None
+    return meta
+
+
+def collect(
+    jobs: Sequence[EpisodeJob],
+    spec: ControllerSpec,
+    settings: CollectSettings,
+    staging: Path,
+    workers: int,
+    on_episode: Callable[[EpisodeMeta], None] | None = None,
+) -> list[EpisodeMeta]:
+    """Collect every job not already finished in ``staging``; returns the metas of all jobs."""
+    jobs = sorted(jobs, key=lambda j: (j.task, j.init_state_id))  # a worker stays on one task
+    done: dict[str, EpisodeMeta] = {}
+    for job in jobs:
+        meta = _finished_episode(staging / EPISODES_DIR / f"{job.episode_id}.mcap", settings.config_hash)
+        if meta is not None:
+            done[job.episode_id] = meta
+    todo = [job for job in jobs if job.episode_id not in done]
+    bar = tqdm(total=len(jobs), initial=len(done), desc="collect", unit="ep", dynamic_ncols=True)
+    successes = sum(m.outcome == "success" for m in done.values())
+    steps, start = 0, time.perf_counter()
+
+    def record(meta: EpisodeMeta) -> None:
+        nonlocal successes, steps
+        done[meta.episode_id] = meta
+        successes += meta.outcome == "success"
+        steps += meta.length
+        bar.set_postfix(success=f"{successes}/{len(done)}", steps_per_s=f"{steps / (time.perf_counter() - start):.1f}")
+        bar.update(1)
+        if on_episode is not None:
+            on_episode(meta)
+
+    try:
+        if workers == 1 or len(todo) <= 1:
+            _init_worker(spec, settings, staging)
+            for job in todo:
+                record(_run_job(job))
+        elif todo:
+            context = mp.get_context("spawn")  # fork would copy an EGL context and torch threads
+            with context.Pool(min(workers, len(todo)), _init_worker, (spec, settings, staging)) as pool:
+                for meta in pool.imap_unordered(_run_job, todo):
+                    record(meta)
+    finally:
+        bar.close()
+    return [done[job.episode_id] for job in jobs]
+
+
+def collect_to_artifact(
+    dest: Path,
+    jobs: Sequence[EpisodeJob],
+    spec: ControllerSpec,
+    settings: CollectSettings,
+    *,
+    workers: int,
+    stage: str,
+    round: int,
+    inputs: Sequence[Artifact] = (),
+    on_episode: Callable[[EpisodeMeta], None] | None = None,
+) -> Path:
+    """Collect ``jobs`` (resuming from staging) and publish ``dest`` = episodes/ + manifest.parquet."""
+    staging = staging_dir(dest, settings.config_hash)
+    metas = collect(jobs, spec, settings, staging, workers, on_episode)
+    rows = []
+    with ArtifactWriter(dest, kind="collection", stage=stage, round=round,
+                        config_hash=settings.config_hash, inputs=inputs,
+                        policy_version=spec.policy_version) as tmp:
+        (tmp / EPISODES_DIR).mkdir()
+        for meta in metas:
+            name = f"{EPISODES_DIR}/{meta.episode_id}.mcap"
+            os.link(staging / name, tmp / name)
+            rows.append({**{k: getattr(meta, k) for k in (
+                "episode_id", "task", "instruction", "init_state_id", "split", "round",
+                "policy_version", "action_source", "outcome", "length")},
+                "file": name, "sha256": sha256_file(tmp / name)})
+        write_manifest(rows, tmp / MANIFEST_FILE)
+    shutil.rmtree(staging)
+    return dest

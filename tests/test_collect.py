@@ -1,0 +1,99 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import polars as pl
+import pytest
+
+from pave_core.artifacts import open_artifact
+from pave_core.collect import CollectSettings, EpisodeJob, collect_to_artifact, staging_dir
+from pave_core.episodes.manifest import MANIFEST_FILE, read_manifest
+from pave_core.episodes.mcap_episode import read_episode
+from pave_core.episodes.splits import init_state_ids
+from tests.fakes import FakeControllerSpec, FakeEnvSpec
+
+JOBS = [EpisodeJob(task, state, "demo", 0) for task in ("Lift", "Stack") for state in init_state_ids("demo", 4)]
+
+
+def _settings(env=FakeEnvSpec(), config="c" * 64):
+    return CollectSettings(env=env, horizons={"Lift": 10, "Stack": 10}, config_hash=config)
+
+
+def _collect(dest, workers=1, env=FakeEnvSpec(), on_episode=None, jobs=JOBS):
+    return collect_to_artifact(dest, jobs, FakeControllerSpec(), _settings(env), workers=workers,
+                               stage="collect", round=0, on_episode=on_episode)
+
+
+def test_collection_artifact_and_manifest(tmp_path):
+    dest = _collect(tmp_path / "demo")
+    artifact = open_artifact(dest, kind="collection")
+    artifact.verify()
+    manifest = read_manifest(artifact, "demo")
+    assert manifest.columns == ["episode_id", "task", "instruction", "init_state_id", "split", "round",
+                                "policy_version", "action_source", "outcome", "length", "file", "sha256"]
+    assert manifest.height == 8 and set(manifest["outcome"]) == {"success"}
+    assert manifest.filter(pl.col("init_state_id") == 2)["length"].to_list() == [5, 5]  # 3 + 2 % 4
+    row = manifest.row(0, named=True)
+    assert read_episode(dest / row["file"]).meta.episode_id == row["episode_id"]
+    assert not staging_dir(dest, "c" * 64).exists()
+
+
+def test_byte_identical_whatever_the_worker_count(tmp_path):
+    one = _collect(tmp_path / "one", workers=1)
+    two = _collect(tmp_path / "two", workers=2)
+    for name in ["ARTIFACT.json", MANIFEST_FILE] + [f"episodes/{j.episode_id}.mcap" for j in JOBS]:
+        assert (one / name).read_bytes() == (two / name).read_bytes(), name
+
+
+def test_failure_and_censored_outcomes(tmp_path):
+    env = FakeEnvSpec(never=frozenset({1}), nan_ids=frozenset({2}), nan_at=2)
+    manifest = read_manifest(open_artifact(_collect(tmp_path / "d", env=env)), "demo")
+    outcome = dict(zip(manifest["episode_id"], zip(manifest["outcome"], manifest["length"])))
+    assert outcome["r0-Lift-0000001"] == ("failure", 10)  # ran to the horizon
+    assert outcome["r0-Lift-0000002"] == ("censored", 1)  # kept up to the last finite observation
+    assert outcome["r0-Lift-0000000"] == ("success", 3)
+
+
+KILLED_COLLECTION = """
+import sys
+from pathlib import Path
+from tests.test_collect import _collect
+from tests.fakes import FakeEnvSpec
+_collect(Path(sys.argv[1]), env=FakeEnvSpec(step_seconds=0.05))
+"""
+
+
+def test_killed_collection_resumes_with_only_the_missing_episodes(tmp_path):
+    dest = tmp_path / "demo"
+    staged = staging_dir(dest, "c" * 64) / "episodes"
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_COLLECTION, str(dest)], cwd=os.getcwd(),
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while len(list(staged.glob("*.mcap"))) < 3 and time.time() < deadline:
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not dest.exists()
+    finished = {p.name: p.read_bytes() for p in staged.glob("*.mcap")}
+    assert 3 <= len(finished) < len(JOBS)
+
+    collected = []
+    _collect(dest, on_episode=lambda meta: collected.append(meta.episode_id))
+    assert len(collected) == len(JOBS) - len(finished)
+    assert not {f"{e}.mcap" for e in collected} & set(finished)
+    for name, data in finished.items():
+        assert (dest / "episodes" / name).read_bytes() == data
+    uninterrupted = _collect(tmp_path / "fresh")
+    assert (uninterrupted / MANIFEST_FILE).read_bytes() == (dest / MANIFEST_FILE).read_bytes()
+
+
+def test_resume_discards_corrupt_and_foreign_episodes(tmp_path):
+    dest = tmp_path / "demo"
+    staged = staging_dir(dest, "c" * 64) / "episodes"
+    staged.mkdir(parents=True)
+    (staged / f"{JOBS[0].episode_id}.mcap").write_bytes(b"truncated junk")
+    collected = []
+    _collect(dest, on_episode=lambda meta: collected.append(meta.episode_id))
+    assert len(collected) == len(JOBS)
