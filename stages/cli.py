@@ -1,0 +1,57 @@
+"""`pave-stage`: one command per DVC stage, plus `show` and `verify` for any artifact."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from stages.common import DATA_ROOT, StageError, one_line_errors
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Run one PAVE pipeline stage (what dvc.yaml calls), or inspect artifacts.")
+
+PARAMS = typer.Option(Path("params.yaml"), "--params", help="params file to read")
+ROUND = typer.Option(0, "--round", min=0, help="round: 0 = demonstrations / base actor")
+
+
+@app.command()
+@one_line_errors
+def collect(round: int = ROUND, params: Path = PARAMS) -> None:
+    """Collect episodes: scripted demonstrations for round 0."""
+    from stages import collect as stage
+
+    typer.echo(stage.run(round, params))
+
+
+@app.command()
+@one_line_errors
+def show(path: Path = typer.Argument(..., help="an artifact dir or a file inside one"),
+         head: int = typer.Option(5, help="rows of a Parquet file to print")) -> None:
+    """Print an artifact's lineage and a summary of the file (Parquet: schema, rows, head)."""
+    from pave_core.summary import describe
+
+    typer.echo(describe(path, head=head))
+
+
+@app.command()
+@one_line_errors
+def verify(path: Path = typer.Argument(DATA_ROOT, help="an artifact, or a folder to search")) -> None:
+    """Re-hash every file of every artifact under PATH; exit 2 on any mismatch."""
+    from pave_core.artifacts import ArtifactError, open_artifact
+    from pave_core.summary import find_artifacts
+
+    roots = find_artifacts(path)
+    if not roots:
+        raise StageError(f"{path}: no artifacts found")
+    failures = 0
+    for root in roots:
+        try:
+            artifact = open_artifact(root)
+            artifact.verify()
+            typer.echo(f"ok    {root}  ({len(artifact.files)} files, artifact {artifact.hash[:12]})")
+        except ArtifactError as err:
+            failures += 1
+            typer.echo(f"FAIL  {err}")
+    if failures:
+        raise StageError(f"{failures} of {len(roots)} artifacts failed verification")

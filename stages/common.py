@@ -1,0 +1,54 @@
+"""What every stage shares: params loading, the data root, and one-line errors for bad input."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Callable, Sequence
+
+import typer
+
+from pave_core.artifacts import Artifact, ArtifactError, open_artifact
+from pave_core.config import ConfigError, Params, config_hash, load_params
+from pave_core.episodes.mcap_episode import CorruptEpisodeError
+from pave_core.episodes.splits import SplitIsolationError
+
+DATA_ROOT = Path("data")
+
+# Bad input of any of these kinds ends the stage with one line naming the thing, exit code 2.
+USER_ERRORS = (ConfigError, ArtifactError, CorruptEpisodeError, SplitIsolationError, FileNotFoundError)
+
+
+class StageError(RuntimeError):
+    """A stage cannot run as asked (the message says why)."""
+
+
+def one_line_errors(command: Callable) -> Callable:
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except (*USER_ERRORS, StageError) as err:
+            typer.echo(f"error: {err}", err=True)
+            raise typer.Exit(code=2) from None
+
+    return wrapper
+
+
+def stage_params(params_file: Path, reads: Sequence[str]) -> tuple[Params, str]:
+    params = load_params(params_file)
+    return params, config_hash(params, reads)
+
+
+def existing_output(dest: Path, config_hash_: str) -> Artifact | None:
+    """A finished output made with the same params is up to date; any other one is refused,
+    because artifacts are never overwritten (``dvc repro`` deletes a stage's outputs itself)."""
+    if not dest.exists():
+        return None
+    artifact = open_artifact(dest)
+    if artifact.config_hash != config_hash_:
+        raise StageError(f"{dest}: exists from other params (config {artifact.config_hash[:12]}); "
+                         "remove it or run `dvc repro`")
+    artifact.verify()
+    typer.echo(f"{dest}: up to date (artifact {artifact.hash[:12]})", err=True)
+    return artifact

@@ -1,0 +1,101 @@
+"""Bad input through `pave-stage`: one error line naming the thing, exit 2, nothing touched."""
+
+import shutil
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from pave_core.episodes.manifest import MANIFEST_FILE
+from stages.cli import app
+from tests.test_collect import _collect
+
+runner = CliRunner()
+
+
+def _run(*args):
+    result = runner.invoke(app, list(args))
+    return result.exit_code, result.output
+
+
+@pytest.fixture
+def workspace(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    _collect(tmp_path / "data" / "demo")
+    shutil.copy(__file__.replace("tests/test_cli.py", "params.yaml"), tmp_path / "params.yaml")
+    return tmp_path
+
+
+def _snapshot(root):
+    return {p: p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def _error_line(output):
+    lines = [line for line in output.splitlines() if line.strip()]
+    assert len(lines) == 1, output
+    assert lines[0].startswith("error: ")
+    return lines[0]
+
+
+@pytest.mark.parametrize("params, named", [
+    ({"collect_demo": {"workrs": 2}}, "collect_demo.workrs: unknown key"),
+    ({"collect_demo": {"workers": "two"}}, "collect_demo.workers:"),
+    ({"collect_demo": {"episodes_per_task": -1}}, "collect_demo.episodes_per_task:"),
+    ({"sim": {"tasks": ["Lift", "OpenFridge"]}}, "unknown task 'OpenFridge'"),
+])
+def test_invalid_params_stop_collect_and_touch_nothing(workspace, params, named):
+    (workspace / "bad.yaml").write_text(yaml.safe_dump(params))
+    before = _snapshot(workspace / "data")
+    code, output = _run("collect", "--params", "bad.yaml")
+    assert code == 2 and named in _error_line(output)
+    assert _snapshot(workspace / "data") == before
+
+
+def test_existing_output_from_other_params_is_refused(workspace):
+    before = _snapshot(workspace / "data")
+    code, output = _run("collect")
+    assert code == 2 and "data/demo: exists from other params" in _error_line(output)
+    assert _snapshot(workspace / "data") == before
+
+
+def test_evolution_collect_without_actor_is_refused(workspace):
+    code, output = _run("collect", "--round", "1")
+    assert code == 2 and "--round 1" in _error_line(output)
+
+
+def test_show_prints_lineage_and_parquet_summary(workspace):
+    code, output = _run("show", f"data/demo/{MANIFEST_FILE}")
+    assert code == 0, output
+    assert "kind=collection stage=collect round=0" in output
+    assert "rows: 8" in output and "episode_id: string" in output and "r0-Lift-0000000" in output
+    code, output = _run("show", "data/demo/episodes/r0-Stack-0000003.mcap")
+    assert code == 0, output
+    assert "kind=collection" in output and "outcome: success" in output and "length: 6" in output
+
+
+def test_tampered_manifest_is_refused_by_verify_and_show(workspace):
+    manifest = workspace / "data" / "demo" / MANIFEST_FILE
+    manifest.write_bytes(manifest.read_bytes() + b"x")
+    code, output = _run("verify")
+    assert code == 2 and f"{MANIFEST_FILE}: sha256 mismatch" in output
+    code, output = _run("show", str(manifest))
+    assert code == 2 and f"{MANIFEST_FILE}: sha256 mismatch" in _error_line(output)
+
+
+def test_truncated_episode_is_refused(workspace):
+    episode = workspace / "data" / "demo" / "episodes" / "r0-Lift-0000001.mcap"
+    episode.write_bytes(episode.read_bytes()[:100])
+    code, output = _run("show", str(episode))
+    assert code == 2 and "r0-Lift-0000001.mcap" in _error_line(output)
+
+
+def test_missing_artifact_is_named(workspace):
+    code, output = _run("show", "data/r1/labels")
+    assert code == 2 and "data/r1/labels: does not exist" in _error_line(output)
+    code, output = _run("verify", "data/r9")
+    assert code == 2 and "data/r9" in _error_line(output)
+
+
+def test_verify_passes_on_intact_artifacts(workspace):
+    code, output = _run("verify")
+    assert code == 0 and output.startswith("ok    data/demo")
