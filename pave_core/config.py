@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from pave_core.artifacts import sha256_json
 
@@ -74,22 +74,42 @@ class CollectDemoParams(_Section):
     workers: int = Field(default=2, ge=1, le=64, description="Simulator worker processes.")
 
 
+class RoundLink(_Section):
+    prev: str
+
+
+def round_schedule(rounds: int) -> dict[str, dict[str, str]]:
+    """``{"1": {"prev": "0"}, ..., "N": {"prev": "N-1"}}``: what dvc.yaml's per-round stages iterate."""
+    return {str(r): {"prev": str(r - 1)} for r in range(1, rounds + 1)}
+
+
 class Params(_Section):
-    rounds: int = Field(default=3, ge=0, le=50, description="Evolution rounds after the base actor.")
+    rounds: int = Field(default=3, ge=1, le=50, description="Evolution rounds after the base actor.")
+    round_ids: dict[str, RoundLink] | None = Field(
+        default=None, description="Derived from rounds by the Hydra resolver; checked, never edited.")
     sim: SimParams = SimParams()
     collect_demo: CollectDemoParams = CollectDemoParams()
+
+    @model_validator(mode="after")
+    def _round_ids_follow_rounds(self) -> "Params":
+        if self.round_ids is not None and {k: v.model_dump() for k, v in self.round_ids.items()} \
+                != round_schedule(self.rounds):
+            raise ValueError(f"round_ids does not match rounds={self.rounds}; regenerate params.yaml with "
+                             "`pave-stage params` (or set rounds with `dvc exp run -S rounds=N`)")
+        return self
 
 
 def _format_error(source: str, err: ValidationError) -> str:
     first = err.errors()[0]
-    key = ".".join(str(part) for part in first["loc"]) or "(top level)"
+    key = ".".join(str(part) for part in first["loc"])
     message = first["msg"].removeprefix("Value error, ")
-    if first["type"] not in ("extra_forbidden", "missing") and "input" in first:
+    if first["loc"] and first["type"] not in ("extra_forbidden", "missing") and "input" in first:
         message += f" (got {first['input']!r})"
     if first["type"] == "extra_forbidden":
         message = "unknown key"
     more = len(err.errors()) - 1
-    return f"{source}: {key}: {message}" + (f" (and {more} more problems)" if more else "")
+    where = f"{source}: {key}: " if key else f"{source}: "
+    return where + message + (f" (and {more} more problems)" if more else "")
 
 
 def parse_params(raw: dict[str, Any], source: str = "params") -> Params:
@@ -127,3 +147,30 @@ def section_values(params: Params, keys: Sequence[str]) -> dict[str, Any]:
 def config_hash(params: Params, keys: Sequence[str]) -> str:
     """sha256 of exactly the params a stage reads (canonical JSON, defaults filled in)."""
     return sha256_json(section_values(params, sorted(keys)))
+
+
+def register_round_resolver() -> None:
+    """Register ``${pave_rounds:N}`` with OmegaConf (also done by the Hydra plugin DVC loads)."""
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("pave_rounds"):
+        # Hydra needs an OmegaConf container back; dict keys must be strings (DESIGN.md sec. 3).
+        OmegaConf.register_new_resolver(
+            "pave_rounds", lambda rounds: OmegaConf.create(round_schedule(int(rounds))))
+
+
+def compose_params_yaml(conf_dir: Path | str = "conf", overrides: Sequence[str] = ()) -> str:
+    """params.yaml as DVC's Hydra composition writes it, from conf/ and Hydra overrides."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    register_round_resolver()
+    try:
+        with initialize_config_dir(str(Path(conf_dir).absolute()), version_base=None):
+            config = compose(config_name="config", overrides=list(overrides))
+        OmegaConf.resolve(config)
+    except (HydraException, OmegaConfBaseException) as err:
+        raise ConfigError(f"{conf_dir}: {str(err).splitlines()[0]}") from None
+    return OmegaConf.to_yaml(config)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+import yaml
 
 from stages.common import DATA_ROOT, StageError, one_line_errors
 
@@ -22,6 +23,24 @@ def collect(round: int = ROUND, params: Path = PARAMS) -> None:
     from stages import collect as stage
 
     typer.echo(stage.run(round, params))
+
+
+@app.command("params")
+@one_line_errors
+def compose_params(
+    out: Path = typer.Option(Path("params.yaml"), help="file to write"),
+    profile: str = typer.Option(None, help="a profile from conf/profile/, e.g. smoke"),
+    overrides: list[str] = typer.Argument(None, help="Hydra overrides, e.g. rounds=5"),
+) -> None:
+    """Regenerate params.yaml from conf/ (what `dvc exp run -S` does), validated before writing."""
+    from pave_core.artifacts import write_bytes_atomic
+    from pave_core.config import compose_params_yaml, parse_params
+
+    overrides = list(overrides or []) + ([f"profile={profile}"] if profile else [])
+    text = compose_params_yaml("conf", overrides)
+    parse_params(yaml.safe_load(text), str(out))
+    write_bytes_atomic(out, text.encode())
+    typer.echo(f"wrote {out}")
 
 
 @app.command()

@@ -1,0 +1,42 @@
+# Set-up and entry points. `make run` and `make test` work on a machine that has never seen the
+# project: they make the venv, install everything (Debian EGL libraries too) and run.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+INSTALLED := $(VENV)/.installed
+# torch must be installed on its own first: the CPU wheel (2.13.0 here lies on disk, found through
+# pip's find-links); a bare `torch` requirement would pull a multi-GB CUDA build. Elsewhere, point
+# TORCH_PIP_ARGS at your CPU wheel index, e.g. TORCH_PIP_ARGS="--index-url <cpu index>".
+TORCH_SPEC ?= torch==2.13.0
+TORCH_PIP_ARGS ?=
+
+export MUJOCO_GL ?= egl
+export OMP_WAIT_POLICY ?= PASSIVE
+export DVC_NO_ANALYTICS := 1
+export HF_HUB_OFFLINE := 1
+export PATH := $(abspath $(VENV))/bin:$(PATH)
+
+.PHONY: install run test smoke bench clean-smoke
+
+$(INSTALLED): pyproject.toml
+	scripts/system-deps.sh
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q $(TORCH_PIP_ARGS) "$(TORCH_SPEC)"
+	$(PY) -m pip install -q -e '.[test]'
+	touch $@
+
+install: $(INSTALLED)
+
+# The main job: the whole pipeline on the CPU default (params.yaml).
+run: install
+	dvc repro
+
+test: install
+	$(PY) -m pytest -q
+
+# The whole pipeline on the smoke profile, in its own DVC workspace data/smoke (minutes).
+smoke: install
+	scripts/smoke.sh data/smoke
+
+bench: install
+	$(PY) benchmarks/bench_collect.py --out benchmarks/results/collect.json

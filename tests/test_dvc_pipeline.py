@@ -1,0 +1,64 @@
+"""dvc.yaml agrees with the code: params = the sections each stage hashes; deps = the code it runs."""
+
+import importlib
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pave_core.config import ConfigError, compose_params_yaml, parse_params
+
+ROOT = Path(__file__).resolve().parents[1]
+DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
+STAGE_MODULES = {"collect_demo": "stages.collect"}
+
+
+def test_every_stage_is_known_here():
+    assert set(DVC_YAML["stages"]) == set(STAGE_MODULES)
+
+
+@pytest.mark.parametrize("stage", sorted(STAGE_MODULES))
+def test_stage_params_are_exactly_what_its_config_hash_reads(stage):
+    module = importlib.import_module(STAGE_MODULES[stage])
+    assert sorted(DVC_YAML["stages"][stage]["params"]) == sorted(module.READS)
+
+
+@pytest.mark.parametrize("stage", sorted(STAGE_MODULES))
+def test_stage_deps_name_the_code_it_runs(stage):
+    deps = DVC_YAML["stages"][stage]["deps"]
+    module = STAGE_MODULES[stage].replace(".", "/") + ".py"
+    assert module in deps and "stages/common.py" in deps
+    for dep in deps:
+        assert (ROOT / dep).exists(), dep
+
+
+def test_params_yaml_is_the_composition_of_conf():
+    assert compose_params_yaml(ROOT / "conf") == (ROOT / "params.yaml").read_text(), \
+        "params.yaml is stale: run `pave-stage params`"
+    parse_params(yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=smoke"])))
+
+
+def test_round_schedule_follows_rounds():
+    params = yaml.safe_load(compose_params_yaml(ROOT / "conf", ["rounds=2"]))
+    assert params["round_ids"] == {"1": {"prev": "0"}, "2": {"prev": "1"}}
+    with pytest.raises(ConfigError, match="^params.yaml: round_ids does not match rounds=3; regenerate"):
+        parse_params({**params, "rounds": 3}, "params.yaml")
+
+
+@pytest.mark.sim
+def test_smoke_dvc_repro_collects_then_runs_nothing_the_second_time(tmp_path):
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MUJOCO_GL": "egl"}
+    work = tmp_path / "smoke"
+    first = subprocess.run([str(ROOT / "scripts/smoke.sh"), str(work)], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stdout + first.stderr
+    assert "Running stage 'collect_demo'" in first.stdout
+    manifest = (work / "data/demo/manifest.parquet").read_bytes()
+    second = subprocess.run([str(ROOT / "scripts/smoke.sh"), str(work)], cwd=ROOT, env=env,
+                            capture_output=True, text=True, timeout=600)
+    assert second.returncode == 0, second.stdout + second.stderr
+    assert "Running stage" not in second.stdout and "didn't change, skipping" in second.stdout
+    assert (work / "data/demo/manifest.parquet").read_bytes() == manifest
