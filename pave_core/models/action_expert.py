@@ -1,0 +1,129 @@
+"""Flow-matching action expert u_theta (paper eqs. 2-3) and its Euler sampler."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+
+from pave_core.models.config import ActionExpertConfig
+
+
+def flow_interpolate(actions: Tensor, noise: Tensor, tau: Tensor) -> tuple[Tensor, Tensor]:
+    """Paper eq. 2: x_tau = (1 - tau) * eps + tau * a and the target velocity u* = a - eps.
+
+    tau=0 is pure noise, tau=1 the clean chunk; tau is (B,), actions and noise (B, H, A).
+    """
+    t = tau.view(-1, 1, 1)
+    return (1.0 - t) * noise + t * actions, actions - noise
+
+
+def flow_matching_loss(pred_velocity: Tensor, target_velocity: Tensor, action_mask: Tensor) -> Tensor:
+    """Paper eq. 3: sum(m^a * ||u_theta - (a - eps)||_2^2) / sum(m^a).
+
+    The squared norm is taken per action step, so the 7 action dims are summed (as eq. 3 writes
+    it, not averaged) and the result is normalised by the number of valid steps; action_mask is
+    (B, H). A batch with no valid step gives 0 rather than NaN.
+    """
+    per_step = (pred_velocity - target_velocity).pow(2).sum(dim=-1)
+    mask = action_mask.to(per_step.dtype)
+    return (per_step * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+def sinusoidal_embedding(tau: Tensor, dim: int, max_period: float = 10000.0) -> Tensor:
+    """Sinusoidal features of the flow time; tau in [0, 1] is scaled by 1000 so the frequencies
+    span the range DiT uses for integer diffusion steps."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(max_period) * torch.arange(half, device=tau.device, dtype=torch.float32) / half)
+    angles = 1000.0 * tau.float()[:, None] * freqs[None]
+    return torch.cat([angles.cos(), angles.sin()], dim=-1)
+
+
+def _modulate(x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
+    return x * (1.0 + scale) + shift
+
+
+class _DiTBlock(nn.Module):
+    """Self-attention over the chunk, cross-attention to [M_t; q_t], MLP.
+
+    adaLN-zero (DiT): the flow-time vector sets shift/scale/gate of the self-attention and MLP,
+    with gates initialised to zero so every block starts as the identity. The cross-attention is
+    left ungated (as in PixArt) so the context reaches the output from the first step.
+    """
+
+    def __init__(self, cfg: ActionExpertConfig) -> None:
+        super().__init__()
+        width = cfg.hidden_size
+        self.norm_self = nn.LayerNorm(width, elementwise_affine=False)
+        self.self_attn = nn.MultiheadAttention(width, cfg.num_heads, batch_first=True)
+        self.norm_cross = nn.LayerNorm(width)
+        self.cross_attn = nn.MultiheadAttention(width, cfg.num_heads, batch_first=True)
+        self.norm_mlp = nn.LayerNorm(width, elementwise_affine=False)
+        hidden = int(width * cfg.mlp_ratio)
+        self.mlp = nn.Sequential(nn.Linear(width, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, width))
+        self.ada_ln = nn.Linear(width, 6 * width)
+        nn.init.zeros_(self.ada_ln.weight)
+        nn.init.zeros_(self.ada_ln.bias)
+
+    def forward(self, x: Tensor, cond: Tensor, context: Tensor) -> Tensor:
+        shift_a, scale_a, gate_a, shift_m, scale_m, gate_m = self.ada_ln(cond).unsqueeze(1).chunk(6, dim=-1)
+        h = _modulate(self.norm_self(x), shift_a, scale_a)
+        x = x + gate_a * self.self_attn(h, h, h, need_weights=False)[0]
+        h = self.norm_cross(x)
+        x = x + self.cross_attn(h, context, context, need_weights=False)[0]
+        h = _modulate(self.norm_mlp(x), shift_m, scale_m)
+        return x + gate_m * self.mlp(h)
+
+
+class ActionExpert(nn.Module):
+    """DiT velocity field u_theta(x_tau, tau, M_t, q_t) over an (H, A) action chunk."""
+
+    def __init__(
+        self, cfg: ActionExpertConfig, chunk_size: int, action_dim: int, context_dim: int, proprio_dim: int
+    ) -> None:
+        super().__init__()
+        width = cfg.hidden_size
+        self.width = width
+        self.action_in = nn.Linear(action_dim, width)
+        self.step_pos = nn.Parameter(torch.randn(1, chunk_size, width) * 0.02)
+        self.time_mlp = nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width), nn.SiLU())
+        self.context_in = nn.Linear(context_dim, width)
+        self.proprio_in = nn.Linear(proprio_dim, width)
+        self.blocks = nn.ModuleList(_DiTBlock(cfg) for _ in range(cfg.num_layers))
+        self.norm_out = nn.LayerNorm(width, elementwise_affine=False)
+        self.ada_ln_out = nn.Linear(width, 2 * width)
+        self.action_out = nn.Linear(width, action_dim)
+        # Zero output layers (DiT): the initial velocity is 0 and training starts from a stable point.
+        for layer in (self.ada_ln_out, self.action_out):
+            nn.init.zeros_(layer.weight)
+            nn.init.zeros_(layer.bias)
+
+    def forward(self, x_tau: Tensor, tau: Tensor, placeholders: Tensor, proprio: Tensor) -> Tensor:
+        """x_tau (B,H,A), tau (B,), M_t (B,P,d_l), q_t (B,proprio) -> velocity (B,H,A)."""
+        # time_mlp ends in SiLU: every adaLN projection reads SiLU(c), as in DiT.
+        cond = self.time_mlp(sinusoidal_embedding(tau, self.width).to(x_tau.dtype))
+        context = torch.cat([self.context_in(placeholders), self.proprio_in(proprio).unsqueeze(1)], dim=1)
+        x = self.action_in(x_tau) + self.step_pos
+        for block in self.blocks:
+            x = block(x, cond, context)
+        shift, scale = self.ada_ln_out(cond).unsqueeze(1).chunk(2, dim=-1)
+        return self.action_out(_modulate(self.norm_out(x), shift, scale))
+
+
+@torch.no_grad()
+def sample_actions(
+    expert: ActionExpert, placeholders: Tensor, proprio: Tensor, num_steps: int = 4, noise: Tensor | None = None
+) -> Tensor:
+    """Euler integration of dx/dtau = u_theta from tau=0 (noise) to tau=1 (the action chunk).
+
+    M_t and q_t are fixed across steps: the backbone runs once per chunk.
+    """
+    batch = placeholders.shape[0]
+    shape = (batch, expert.step_pos.shape[1], expert.action_out.out_features)
+    x = torch.randn(shape, device=placeholders.device, dtype=placeholders.dtype) if noise is None else noise
+    dt = 1.0 / num_steps
+    for step in range(num_steps):
+        tau = torch.full((batch,), step * dt, device=x.device, dtype=x.dtype)
+        x = x + dt * expert(x, tau, placeholders, proprio)
+    return x

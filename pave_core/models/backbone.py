@@ -1,0 +1,64 @@
+"""Frozen projector P and the LoRA-adapted Qwen2 predictor Q_theta (paper eq. 1)."""
+
+from __future__ import annotations
+
+import torch
+from peft import LoraConfig, get_peft_model
+from torch import Tensor, nn
+from transformers import Qwen2Config, Qwen2Model
+
+from pave_core.models.config import BackboneConfig, require_matching
+
+
+def _build_qwen(cfg: BackboneConfig, load_pretrained: bool) -> Qwen2Model:
+    if cfg.pretrained_path is None or not load_pretrained:
+        return Qwen2Model(cfg.to_hf())
+    local = Qwen2Config.from_pretrained(cfg.pretrained_path, local_files_only=True)
+    require_matching(local, cfg.size_fields(), "Qwen2")
+    # A Qwen2ForCausalLM checkpoint loads into Qwen2Model (the "model." prefix is stripped); the
+    # LM head is unused because the actor reads hidden states only.
+    return Qwen2Model.from_pretrained(cfg.pretrained_path, local_files_only=True, use_cache=False)
+
+
+class WorldActionBackbone(nn.Module):
+    """Builds [w_0; P(E(o_t)); w_{1:L}; c_t; q^a_{1:P}] and returns (V_t, M_t)."""
+
+    def __init__(
+        self, cfg: BackboneConfig, visual_dim: int, num_placeholders: int, load_pretrained: bool = True
+    ) -> None:
+        super().__init__()
+        # Frozen, as in the paper: the visual interface to Qwen is fixed and only LoRA adapts.
+        self.projector = nn.Linear(visual_dim, cfg.hidden_size).requires_grad_(False)
+        lora = LoraConfig(
+            r=cfg.lora_rank,
+            lora_alpha=cfg.lora_alpha,
+            lora_dropout=cfg.lora_dropout,
+            target_modules=list(cfg.lora_target_modules),
+        )
+        # get_peft_model freezes every base weight (token embeddings included) and adds LoRA.
+        self.qwen = get_peft_model(_build_qwen(cfg, load_pretrained), lora)
+        # Same scale as Qwen's own embedding init, so placeholders start like ordinary tokens.
+        self.placeholders = nn.Parameter(torch.randn(num_placeholders, cfg.hidden_size) * 0.02)
+
+    def forward(self, visual_tokens: Tensor, prompt_ids: Tensor, prompt_mask: Tensor) -> tuple[Tensor, Tensor]:
+        """visual (B,N_v,d_v), prompt ids/mask (B,L) right-padded -> V_t (B,N_v,d_l), M_t (B,P,d_l)."""
+        batch, num_visual = visual_tokens.shape[:2]
+        num_placeholders = self.placeholders.shape[0]
+        text = self.qwen.get_input_embeddings()(prompt_ids)
+        embeds = torch.cat(
+            [
+                text[:, :1],
+                self.projector(visual_tokens),
+                text[:, 1:],
+                self.placeholders.expand(batch, -1, -1),
+            ],
+            dim=1,
+        )
+        ones = prompt_mask.new_ones
+        mask = torch.cat([ones(batch, 1 + num_visual), prompt_mask[:, 1:], ones(batch, num_placeholders)], dim=1)
+        # Text padding sits between the prompt and the placeholders, so visual tokens and
+        # placeholders keep fixed indices; positions skip the padding, making a padded prompt
+        # give exactly the hidden states of the unpadded one.
+        positions = (mask.cumsum(dim=1) - 1).clamp(min=0)
+        hidden = self.qwen(inputs_embeds=embeds, attention_mask=mask, position_ids=positions).last_hidden_state
+        return hidden[:, 1 : 1 + num_visual], hidden[:, -num_placeholders:]

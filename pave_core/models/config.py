@@ -1,0 +1,228 @@
+"""Configuration of the PAVE world-action actor (paper section 3.1, Table 1).
+
+Configs are plain pydantic models so that a checkpoint directory carries its full architecture as
+JSON and `load_actor` rebuilds exactly the modules that were saved. Two presets exist:
+`ActorConfig.tiny()` is the CPU default; `ActorConfig.paper()` is Table 1 (V-JEPA 2 ViT-L/16 at
+384 px, Qwen2.5-0.5B, LoRA 32/64/0.1, 16-layer DiT, 64 placeholders).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, model_validator
+from transformers import Qwen2Config, VJEPA2Config
+
+
+class _Frozen(BaseModel):
+    # extra="forbid": a misspelt field in a JSON config must fail loudly, not fall back to a default.
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+def require_matching(local: Any, expected: dict[str, Any], what: str) -> None:
+    """Raise if a locally stored HF config disagrees with the sizes this actor was configured for.
+
+    The projector, placeholders and predictors are sized from our config; silently adopting other
+    sizes from a weights directory would build mismatched modules.
+    """
+    wrong = {k: (getattr(local, k), v) for k, v in expected.items() if getattr(local, k) != v}
+    if wrong:
+        listing = ", ".join(f"{k}: weights have {a!r}, config says {b!r}" for k, (a, b) in wrong.items())
+        raise ValueError(f"{what} weights do not match the actor config ({listing})")
+
+
+class EncoderConfig(_Frozen):
+    """Frozen V-JEPA 2 encoder (transformers `VJEPA2Model`); only its ViT encoder is kept."""
+
+    # Local directory holding a V-JEPA 2 checkpoint (config.json + safetensors); None builds a
+    # random-init encoder. Nothing is ever downloaded.
+    pretrained_path: str | None = None
+    # Must equal the input image side: transformers derives the RoPE grid from crop_size, and a
+    # mismatch is not an error there, just wrong positions. The encoder validates every input.
+    crop_size: int = 64
+    patch_size: int = 8
+    # Two frames make exactly one tubelet, so a (current, future) pair or a repeated current frame
+    # keeps one full spatial grid per view (eq. 4).
+    tubelet_size: int = 2
+    # Does not affect inference (RoPE frame ids come from the token index); kept to match checkpoints.
+    frames_per_clip: int = 2
+    hidden_size: int = 64
+    num_hidden_layers: int = 2
+    num_attention_heads: int = 4
+    mlp_ratio: float = 4.0
+
+    @model_validator(mode="after")
+    def _check(self) -> EncoderConfig:
+        if self.crop_size % self.patch_size:
+            raise ValueError(f"crop_size {self.crop_size} is not a multiple of patch_size {self.patch_size}")
+        if self.tubelet_size != 2:
+            raise ValueError("tubelet_size must be 2: a two-frame clip must form exactly one tubelet (eq. 4)")
+        return self
+
+    @property
+    def tokens_per_view(self) -> int:
+        return (self.crop_size // self.patch_size) ** 2
+
+    @property
+    def num_visual_tokens(self) -> int:
+        """N_v: global-view grid then wrist-view grid, unpooled."""
+        return 2 * self.tokens_per_view
+
+    def size_fields(self) -> dict[str, Any]:
+        return {
+            "patch_size": self.patch_size,
+            "tubelet_size": self.tubelet_size,
+            "hidden_size": self.hidden_size,
+            "num_hidden_layers": self.num_hidden_layers,
+            "num_attention_heads": self.num_attention_heads,
+            "mlp_ratio": self.mlp_ratio,
+        }
+
+    def to_hf(self) -> VJEPA2Config:
+        # The V-JEPA masked-latent predictor is built by VJEPA2Model but never run or kept by PAVE;
+        # a one-layer, one-head, narrow one makes that throwaway construction cheap.
+        return VJEPA2Config(
+            crop_size=self.crop_size,
+            frames_per_clip=self.frames_per_clip,
+            **self.size_fields(),
+            pred_hidden_size=min(self.hidden_size, 384),
+            pred_num_hidden_layers=1,
+            pred_num_attention_heads=1,
+        )
+
+
+class BackboneConfig(_Frozen):
+    """Qwen2 language backbone (transformers `Qwen2Model`) adapted with LoRA (peft)."""
+
+    # Local Qwen2 / Qwen2.5 directory; None builds a random-init model from the sizes below.
+    pretrained_path: str | None = None
+    # Must cover the tokenizer's vocabulary (the word-level tokenizer checks this when built).
+    vocab_size: int = 1024
+    hidden_size: int = 128
+    intermediate_size: int = 256
+    num_hidden_layers: int = 2
+    num_attention_heads: int = 4
+    num_key_value_heads: int = 2
+    rope_theta: float = 10000.0
+    rms_norm_eps: float = 1e-6
+    # Sequences are 1 + N_v + text + placeholders long: 1152 + ~30 + 64 in the paper preset.
+    max_position_embeddings: int = 2048
+    lora_rank: int = 8
+    lora_alpha: float = 16.0
+    # The paper uses 0.1; at tiny size dropout costs ~25% of step time (DESIGN.md section 7).
+    lora_dropout: float = 0.0
+    # The paper does not list LoRA targets; all attention and MLP projections is the common choice.
+    lora_target_modules: tuple[str, ...] = ("q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", "down_proj")
+
+    def size_fields(self) -> dict[str, Any]:
+        return {
+            "vocab_size": self.vocab_size,
+            "hidden_size": self.hidden_size,
+            "intermediate_size": self.intermediate_size,
+            "num_hidden_layers": self.num_hidden_layers,
+            "num_attention_heads": self.num_attention_heads,
+            "num_key_value_heads": self.num_key_value_heads,
+        }
+
+    def to_hf(self) -> Qwen2Config:
+        return Qwen2Config(
+            **self.size_fields(),
+            rms_norm_eps=self.rms_norm_eps,
+            max_position_embeddings=self.max_position_embeddings,
+            rope_parameters={"rope_type": "default", "rope_theta": self.rope_theta},
+            use_cache=False,
+        )
+
+
+class ActionExpertConfig(_Frozen):
+    """Flow-matching DiT that turns placeholder states M_t into a velocity field over the chunk."""
+
+    num_layers: int = 3
+    hidden_size: int = 128
+    num_heads: int = 4
+    mlp_ratio: float = 4.0
+
+    @model_validator(mode="after")
+    def _check(self) -> ActionExpertConfig:
+        if self.hidden_size % self.num_heads or self.hidden_size % 2:
+            raise ValueError("action expert hidden_size must be even and divisible by num_heads")
+        return self
+
+
+class ActorConfig(_Frozen):
+    encoder: EncoderConfig = EncoderConfig()
+    backbone: BackboneConfig = BackboneConfig()
+    action_expert: ActionExpertConfig = ActionExpertConfig()
+    # H = 20 normalised actions of 7 dims per chunk (Table 1); N = H for the advantage, too.
+    chunk_size: int = 20
+    action_dim: int = 7
+    # Robot proprioception q_t fed to the action expert as one cross-attention token.
+    proprio_dim: int = 9
+    # Learned action placeholders q^a appended after the text; their hidden states are M_t.
+    num_placeholders: int = 16
+    # Hidden width of the token-wise predictor MLPs P_delta and P_MH (training only).
+    predictor_hidden_size: int = 128
+    # eq. 12 weights; 0 drops a branch entirely (no predictor is built, nothing is computed).
+    lambda_local: float = 0.5
+    lambda_mh: float = 0.5
+    # eq. 5 fixed offset delta, used by whoever builds the local targets (kept with the actor so a
+    # checkpoint records what it was trained against).
+    local_offset: int = 31
+    # eq. 7 fractions rho of the remaining trajectory; K = len(horizon_fractions) horizon embeddings.
+    horizon_fractions: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
+    # Euler steps of deployment sampling (Table 1).
+    num_flow_steps: int = 4
+
+    @model_validator(mode="after")
+    def _check(self) -> ActorConfig:
+        if not self.horizon_fractions or any(not 0.0 < r <= 1.0 for r in self.horizon_fractions):
+            raise ValueError("horizon_fractions must be non-empty and lie in (0, 1]")
+        if min(self.lambda_local, self.lambda_mh) < 0:
+            raise ValueError("loss weights must be non-negative")
+        return self
+
+    @property
+    def num_horizons(self) -> int:
+        return len(self.horizon_fractions)
+
+    @classmethod
+    def tiny(cls) -> ActorConfig:
+        """CPU default: 64x64 views, 2x64 visual tokens, 2-layer Qwen2 of width 128."""
+        return cls()
+
+    @classmethod
+    def paper(cls, encoder_path: str | None = None, backbone_path: str | None = None) -> ActorConfig:
+        """Table 1. Paths point at local V-JEPA 2 / Qwen2.5-0.5B directories when available."""
+        return cls(
+            # The paper's encoder is V-JEPA 2.1 ViT-L/16; transformers implements V-JEPA 2 only,
+            # which has the same ViT-L/16 layout (24 layers, width 1024, 16 heads, 576 tokens/view).
+            encoder=EncoderConfig(
+                pretrained_path=encoder_path,
+                crop_size=384,
+                patch_size=16,
+                frames_per_clip=64,
+                hidden_size=1024,
+                num_hidden_layers=24,
+                num_attention_heads=16,
+            ),
+            # Qwen2.5-0.5B: these sizes reproduce its 494,032,768 base parameters.
+            backbone=BackboneConfig(
+                pretrained_path=backbone_path,
+                vocab_size=151936,
+                hidden_size=896,
+                intermediate_size=4864,
+                num_hidden_layers=24,
+                num_attention_heads=14,
+                num_key_value_heads=2,
+                rope_theta=1_000_000.0,
+                max_position_embeddings=32768,
+                lora_rank=32,
+                lora_alpha=64.0,
+                lora_dropout=0.1,
+            ),
+            # Only "16 layers" is given; width 1152 (DiT-XL's) is what brings the online total to
+            # Table 5's 1.29B with the encoder, Qwen and LoRA above.
+            action_expert=ActionExpertConfig(num_layers=16, hidden_size=1152, num_heads=16),
+            num_placeholders=64,
+            predictor_hidden_size=1024,
+        )
