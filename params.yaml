@@ -16,3 +16,34 @@ sim:
 collect_demo:
   episodes_per_task: 100
   workers: 2
+model:
+  preset: tiny
+  encoder_path: null
+  backbone_path: null
+  init_seed: 0
+targets:
+  local_offset: 31
+  fractions:
+  - 0.25
+  - 0.5
+  - 0.75
+  - 1.0
+encode:
+  batch_size: 128
+actor:
+  lambda_local: 0.5
+  lambda_mh: 0.5
+  steps: 6000
+  batch_size: 32
+  lr: 0.0003
+  weight_decay: 0.01
+  warmup_steps: 200
+  label_dropout: 0.3
+  seed: 0
+  log_every: 50
+evaluate:
+  episodes_per_task: 50
+  execute_steps: 8
+  condition: positive
+  seed: 0
+  workers: 2

@@ -26,3 +26,46 @@ collect_demo:
   episodes_per_task: 100
   # Simulator worker processes; episodes are byte-identical whatever this is.
   workers: 2
+
+model:
+  # tiny: the CPU default (same transformers/peft classes at tiny sizes); paper: Table 1 sizes.
+  preset: tiny
+  # Local weights directories (nothing is ever downloaded): V-JEPA 2 and Qwen2(.5).
+  encoder_path: null
+  backbone_path: null
+  # Seed of the random-init frozen parts (the encoder when no weights are given, the projector).
+  init_seed: 0
+
+targets:
+  # eq. 5 fixed offset delta and eq. 7 fractions of the remaining episode (paper values).
+  local_offset: 31
+  fractions: [0.25, 0.5, 0.75, 1.0]
+
+encode:
+  # Frames per frozen-encoder forward pass.
+  batch_size: 128
+
+actor:
+  # eq. 12 loss weights (paper: 0.5 each); 0 removes a branch (the ablations of Table 11).
+  lambda_local: 0.5
+  lambda_mh: 0.5
+  # Optimizer updates and batch (paper: 30,000 updates at batch 128 on GPUs).
+  steps: 6000
+  batch_size: 32
+  lr: 3.0e-4
+  weight_decay: 0.01
+  warmup_steps: 200
+  # Probability a labelled condition is dropped to null (paper: 0.3).
+  label_dropout: 0.3
+  seed: 0
+  log_every: 50
+
+evaluate:
+  # Held-out initial states per task (20 cannot tell a 10-point difference apart; DESIGN.md sec. 7).
+  episodes_per_task: 50
+  # Actions of each 20-step chunk executed before the next chunk is sampled.
+  execute_steps: 8
+  # Advantage condition at test time (paper: positive; Table 8 also reports null and negative).
+  condition: positive
+  seed: 0
+  workers: 2

@@ -25,6 +25,9 @@ from tqdm import tqdm
 from pave_core.artifacts import Artifact, ArtifactWriter, sha256_file
 from pave_core.episodes.manifest import MANIFEST_FILE, write_manifest
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, EpisodeMeta, EpisodeWriter, read_episode
+from pave_core.sim.env import make_env
+from pave_core.sim.experts import make_expert
+from pave_core.sim.tasks import get_task
 
 EPISODES_DIR = "episodes"
 
@@ -45,7 +48,9 @@ class Controller(Protocol):
     action_source: str
     policy_version: str
 
-    def reset(self, observation) -> None: ...
+    def reset(self, observation, episode_seed: int) -> None:
+        """Start an episode; a stochastic controller reseeds from ``episode_seed`` so an episode's
+        bytes do not depend on which worker ran it or what it ran before."""
 
     def act(self, observation) -> np.ndarray: ...
 
@@ -58,17 +63,25 @@ class ControllerSpec(Protocol):
     def build(self, task: str) -> Controller: ...
 
 
+class _ExpertController:
+    action_source = "expert"
+
+    def __init__(self, task: str, policy_version: str) -> None:
+        self.expert, self.policy_version = make_expert(task), policy_version
+
+    def reset(self, observation, episode_seed: int) -> None:
+        self.expert.reset(observation)  # scripted experts are deterministic
+
+    def act(self, observation) -> np.ndarray:
+        return self.expert.act(observation)
+
+
 @dataclass(frozen=True)
 class ExpertSpec:
     policy_version: str = "expert"
 
     def build(self, task: str) -> Controller:
-        from pave_core.sim.experts import make_expert
-
-        expert = make_expert(task)
-        expert.action_source = "expert"
-        expert.policy_version = self.policy_version
-        return expert
+        return _ExpertController(task, self.policy_version)
 
 
 class EnvSpec(Protocol):
@@ -84,8 +97,6 @@ class SimEnvSpec:
     image_size: int = 64
 
     def build(self, task: str):
-        from pave_core.sim.env import make_env
-
         return make_env(task, image_size=self.image_size)
 
 
@@ -103,14 +114,12 @@ def _finite(*arrays: np.ndarray) -> bool:
 def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectSettings, path: Path) -> EpisodeMeta:
     """Roll one episode out and write it. An environment error or a non-finite action or
     observation ends it as ``censored`` at the last good observation (kept, never trained on)."""
-    from pave_core.sim.tasks import get_task
-
     writer = EpisodeWriter(path)
     outcome, steps = "failure", 0
     try:
         try:
             observation = env.reset(job.init_state_id)
-            controller.reset(observation)
+            controller.reset(observation, job.init_state_id)
         except Exception:
             writer.abort()
             raise

@@ -9,12 +9,13 @@ defaults, so a change to an unrelated section never invalidates its artifacts.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Literal, Sequence
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from pave_core.artifacts import sha256_json
+from pave_core.sim.tasks import get_task
 
 
 class ConfigError(ValueError):
@@ -58,20 +59,66 @@ class SimParams(_Section):
         return horizon
 
     def task_horizon(self, task: str) -> int:
-        from pave_core.sim.tasks import get_task
-
         return self.horizon.get(task, get_task(task).horizon)
 
 
 def _check_task(name: str) -> None:
-    from pave_core.sim.tasks import get_task
-
     get_task(name)  # its UnknownTaskError is a ValueError, so pydantic reports it under the key
 
 
 class CollectDemoParams(_Section):
     episodes_per_task: int = Field(default=50, ge=1, le=100_000, description="Scripted demos per task.")
     workers: int = Field(default=2, ge=1, le=64, description="Simulator worker processes.")
+
+
+class ModelParams(_Section):
+    preset: Literal["tiny", "paper"] = Field(
+        default="tiny", description="tiny: CPU default; paper: Table 1 sizes (needs local weights).")
+    encoder_path: str | None = Field(default=None, description="Local V-JEPA 2 weights directory.")
+    backbone_path: str | None = Field(default=None, description="Local Qwen2(.5) weights directory.")
+    init_seed: int = Field(default=0, description="Seed of every random-init frozen part (encoder, projector).")
+
+
+class TargetParams(_Section):
+    local_offset: int = Field(default=31, ge=1, description="eq. 5 fixed frame offset delta (paper: 31).")
+    fractions: list[float] = Field(
+        default=[0.25, 0.5, 0.75, 1.0], min_length=1,
+        description="eq. 7 fractions rho of the remaining episode (paper: 0.25, 0.5, 0.75, 1.0).")
+
+    @field_validator("fractions")
+    @classmethod
+    def _in_unit_interval(cls, fractions: list[float]) -> list[float]:
+        if any(not 0.0 < rho <= 1.0 for rho in fractions) or sorted(set(fractions)) != fractions:
+            raise ValueError(f"fractions must be increasing, distinct and in (0, 1], got {fractions}")
+        return fractions
+
+
+class EncodeParams(_Section):
+    batch_size: int = Field(default=128, ge=1, description="Frames per frozen-encoder forward pass.")
+
+
+class ActorParams(_Section):
+    lambda_local: float = Field(default=0.5, ge=0.0, description="eq. 12 weight of L_local (0 drops it).")
+    lambda_mh: float = Field(default=0.5, ge=0.0, description="eq. 12 weight of L_MH (0 drops it).")
+    steps: int = Field(default=6000, ge=1, description="Optimizer updates (paper: 30,000 on GPUs).")
+    batch_size: int = Field(default=32, ge=1)
+    lr: float = Field(default=3e-4, gt=0.0)
+    weight_decay: float = Field(default=0.01, ge=0.0)
+    warmup_steps: int = Field(default=200, ge=0)
+    label_dropout: float = Field(default=0.3, ge=0.0, le=1.0,
+                                 description="Probability a labelled condition is dropped to null (sec. 3.3).")
+    seed: int = Field(default=0, description="Seed of trainable-weight init, sampling and flow noise.")
+    log_every: int = Field(default=50, ge=1, description="Steps between train_log.parquet rows.")
+
+
+class EvaluateParams(_Section):
+    episodes_per_task: int = Field(default=50, ge=1, description="Held-out initial states per task.")
+    execute_steps: int = Field(default=8, ge=1, le=20,
+                               description="Actions of each 20-step chunk executed before replanning.")
+    condition: Literal["positive", "null", "negative"] = Field(
+        default="positive", description="Advantage condition at test time (paper: positive).")
+    seed: int = Field(default=0, description="Seed of the flow-sampling noise.")
+    workers: int = Field(default=2, ge=1, le=64)
 
 
 class RoundLink(_Section):
@@ -89,6 +136,11 @@ class Params(_Section):
         default=None, description="Derived from rounds by the Hydra resolver; checked, never edited.")
     sim: SimParams = SimParams()
     collect_demo: CollectDemoParams = CollectDemoParams()
+    model: ModelParams = ModelParams()
+    targets: TargetParams = TargetParams()
+    encode: EncodeParams = EncodeParams()
+    actor: ActorParams = ActorParams()
+    evaluate: EvaluateParams = EvaluateParams()
 
     @model_validator(mode="after")
     def _round_ids_follow_rounds(self) -> "Params":

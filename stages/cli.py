@@ -25,6 +25,33 @@ def collect(round: int = ROUND, params: Path = PARAMS) -> None:
     typer.echo(stage.run(round, params))
 
 
+@app.command()
+@one_line_errors
+def encode(round: int = ROUND, params: Path = PARAMS) -> None:
+    """Frozen features and paired transition targets of a collection (computed once per frame)."""
+    from stages import encode as stage
+
+    typer.echo(stage.run(round, params))
+
+
+@app.command()
+@one_line_errors
+def actor(round: int = ROUND, params: Path = PARAMS) -> None:
+    """Train the actor on cached features (round 0: the base actor on demonstrations)."""
+    from stages import actor as stage
+
+    typer.echo(stage.run(round, params))
+
+
+@app.command()
+@one_line_errors
+def evaluate(round: int = ROUND, params: Path = PARAMS) -> None:
+    """Roll the round's actor out on the held-out split; writes data/r<R>/metrics.json."""
+    from stages import evaluate as stage
+
+    typer.echo(stage.run(round, params))
+
+
 @app.command("params")
 @one_line_errors
 def compose_params(

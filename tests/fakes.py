@@ -74,7 +74,7 @@ class FakeController:
     action_source = "expert"
     policy_version = "fake-expert"
 
-    def reset(self, observation) -> None:
+    def reset(self, observation, episode_seed: int) -> None:
         self.t = 0
 
     def act(self, observation) -> np.ndarray:

@@ -2,8 +2,8 @@
 
 import importlib
 import os
-import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -13,7 +13,8 @@ from pave_core.config import ConfigError, compose_params_yaml, parse_params
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
-STAGE_MODULES = {"collect_demo": "stages.collect"}
+STAGE_MODULES = {"collect_demo": "stages.collect", "encode_demo": "stages.encode",
+                 "base_actor": "stages.actor", "evaluate_base": "stages.evaluate"}
 
 
 def test_every_stage_is_known_here():
@@ -26,13 +27,28 @@ def test_stage_params_are_exactly_what_its_config_hash_reads(stage):
     assert sorted(DVC_YAML["stages"][stage]["params"]) == sorted(module.READS)
 
 
+IMPORTED_PROJECT_FILES = """
+import importlib, sys
+importlib.import_module(sys.argv[1])
+for name, module in sorted(sys.modules.items()):
+    if name.split(".")[0] in ("pave_core", "stages") and getattr(module, "__file__", None):
+        print(module.__file__)
+"""
+
+
 @pytest.mark.parametrize("stage", sorted(STAGE_MODULES))
-def test_stage_deps_name_the_code_it_runs(stage):
+def test_stage_deps_name_every_project_file_it_imports(stage):
+    """Project code is imported at module level (robosuite and mujoco, the slow imports, are the
+    only lazy ones, inside pave_core/sim), so importing the stage module finds all of it."""
     deps = DVC_YAML["stages"][stage]["deps"]
-    module = STAGE_MODULES[stage].replace(".", "/") + ".py"
-    assert module in deps and "stages/common.py" in deps
     for dep in deps:
-        assert (ROOT / dep).exists(), dep
+        assert dep.startswith("data/") or (ROOT / dep).exists(), dep
+    out = subprocess.run([sys.executable, "-c", IMPORTED_PROJECT_FILES, STAGE_MODULES[stage]],
+                         cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    imported = {Path(f).resolve().relative_to(ROOT).as_posix() for f in out}
+    imported = {f for f in imported if not f.endswith("__init__.py")}
+    uncovered = [f for f in sorted(imported) if not any(f == d or f.startswith(d.rstrip("/") + "/") for d in deps)]
+    assert not uncovered, f"{stage}: deps miss {uncovered}"
 
 
 def test_params_yaml_is_the_composition_of_conf():

@@ -40,7 +40,10 @@ class EncoderConfig(_Frozen):
     # Must equal the input image side: transformers derives the RoPE grid from crop_size, and a
     # mismatch is not an error there, just wrong positions. The encoder validates every input.
     crop_size: int = 64
-    patch_size: int = 8
+    # 16 px patches give a 4x4 grid per view (32 visual tokens): DESIGN.md measured cube position
+    # about as decodable from such 2x2-pooled grids (R^2 ~0.9) as from 8x8 ones, at a quarter of
+    # the sequence length that every training step pays for on a CPU.
+    patch_size: int = 16
     # Two frames make exactly one tubelet, so a (current, future) pair or a repeated current frame
     # keeps one full spatial grid per view (eq. 4).
     tubelet_size: int = 2
@@ -187,7 +190,7 @@ class ActorConfig(_Frozen):
 
     @classmethod
     def tiny(cls) -> ActorConfig:
-        """CPU default: 64x64 views, 2x64 visual tokens, 2-layer Qwen2 of width 128."""
+        """CPU default: 64x64 views, 2x16 visual tokens, 2-layer Qwen2 of width 128."""
         return cls()
 
     @classmethod
@@ -226,3 +229,23 @@ class ActorConfig(_Frozen):
             num_placeholders=64,
             predictor_hidden_size=1024,
         )
+
+
+def actor_config_from_params(
+    preset: str,
+    *,
+    encoder_path: str | None = None,
+    backbone_path: str | None = None,
+    local_offset: int,
+    fractions: tuple[float, ...],
+    lambda_local: float = 0.5,
+    lambda_mh: float = 0.5,
+) -> ActorConfig:
+    """The preset with the pipeline's choices applied (validated like any config)."""
+    base = ActorConfig.paper() if preset == "paper" else ActorConfig.tiny()
+    fields = base.model_dump()
+    fields["encoder"]["pretrained_path"] = encoder_path
+    fields["backbone"]["pretrained_path"] = backbone_path
+    fields.update(local_offset=local_offset, horizon_fractions=tuple(fractions),
+                  lambda_local=lambda_local, lambda_mh=lambda_mh)
+    return ActorConfig.model_validate(fields)

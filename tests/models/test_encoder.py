@@ -67,7 +67,7 @@ def test_loads_local_vjepa2_weights(tmp_path):
 def test_local_weights_run_at_the_configured_crop_size(tmp_path):
     VJEPA2Model(EncoderConfig(crop_size=32).to_hf()).save_pretrained(tmp_path)
     encoder = FrozenVisualEncoder(EncoderConfig(pretrained_path=str(tmp_path)))
-    assert encoder.vit.layer[0].attention.grid_size == 64 // 8  # RoPE grid of 64 px, not 32
+    assert encoder.vit.layer[0].attention.grid_size == 64 // EncoderConfig().patch_size  # 64 px grid, not 32
 
 
 def test_local_weights_with_other_sizes_are_refused(tmp_path):

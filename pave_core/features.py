@@ -1,0 +1,172 @@
+"""Frozen features, computed once per frame: E(o_t) and the paired targets E_pair(o_t, o_h).
+
+Training never runs the frozen encoder again: the encode stage writes, for every anchor t of every
+episode (t = 0..L-1, the steps that have an action), the current tokens and, for the local offset
+(eq. 5) and each fraction of the remaining episode (eq. 8), the paired transition target (eq. 4).
+Targets that would cross a provenance-segment boundary are not computed and are marked invalid.
+
+Files of a features artifact:
+  features.safetensors   ``current`` (F, N_v, d_v) and ``targets`` (P, N_v, d_v), float16
+  frames.parquet         one row per anchor: episode_id, task, t, feature_row, proprio, action,
+                         segment, plus episode fields (length, outcome, action_source, ...)
+  targets_index.parquet  episode_id, t, horizon, target_t, valid, target_row (null when invalid)
+  encoder.safetensors    the frozen encoder's weights, so the online actor embeds frames exactly
+                         as the features were embedded (random-init tiny encoders included)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from safetensors.torch import load_file, save_file
+from tqdm import tqdm
+
+from pave_core.artifacts import Artifact
+from pave_core.episodes.manifest import episode_file, write_parquet
+from pave_core.episodes.mcap_episode import Episode, read_episode
+from pave_core.models.config import EncoderConfig
+from pave_core.models.encoder import FrozenVisualEncoder
+from pave_core.targets import paired_target_table
+
+FEATURES_FILE = "features.safetensors"
+FRAMES_FILE = "frames.parquet"
+TARGETS_INDEX_FILE = "targets_index.parquet"
+ENCODER_FILE = "encoder.safetensors"
+
+FRAMES_SCHEMA = pa.schema([
+    ("episode_id", pa.string()), ("task", pa.string()), ("instruction", pa.string()),
+    ("t", pa.int32()), ("length", pa.int32()), ("outcome", pa.string()),
+    ("action_source", pa.string()), ("policy_version", pa.string()), ("round", pa.int32()),
+    ("segment", pa.int32()), ("feature_row", pa.int64()),
+    ("proprio", pa.list_(pa.float32(), 9)), ("action", pa.list_(pa.float32(), 7)),
+])
+TARGETS_SCHEMA = pa.schema([
+    ("episode_id", pa.string()), ("t", pa.int32()), ("horizon", pa.string()),
+    ("target_t", pa.int32()), ("valid", pa.bool_()), ("target_row", pa.int64()),
+])
+
+
+def build_encoder(cfg: EncoderConfig, init_seed: int) -> FrozenVisualEncoder:
+    """The frozen encoder: local weights if configured, else a seeded random init."""
+    torch.manual_seed(init_seed)
+    return FrozenVisualEncoder(cfg)
+
+
+def save_encoder(encoder: FrozenVisualEncoder, path: Path) -> None:
+    save_file({k: v.contiguous() for k, v in encoder.state_dict().items()}, path)
+
+
+def load_encoder(cfg: EncoderConfig, path: Path) -> FrozenVisualEncoder:
+    encoder = FrozenVisualEncoder(cfg, load_pretrained=False)
+    encoder.load_state_dict(load_file(path), strict=True)
+    return encoder
+
+
+def observation_segments(episode: Episode) -> np.ndarray:
+    """Provenance segment of each observation 0..L: observation t takes the (action source,
+    policy version) of the action taken from it; the last one that of the final action."""
+    keys = list(zip(episode.action_source, episode.policy_version))
+    if not keys:
+        return np.zeros(1, dtype=np.int32)
+    changes = np.array([0] + [int(a != b) for a, b in zip(keys[:-1], keys[1:])])
+    per_action = np.cumsum(changes).astype(np.int32)
+    return np.append(per_action, per_action[-1])
+
+
+def _batched(function, inputs: Sequence[torch.Tensor], batch_size: int) -> torch.Tensor:
+    total = inputs[0].shape[0]
+    outputs = [function(*(x[i:i + batch_size] for x in inputs)) for i in range(0, total, batch_size)]
+    return torch.cat(outputs).to(torch.float16) if outputs else torch.empty(0, dtype=torch.float16)
+
+
+@dataclass
+class _Accumulator:
+    current: list[torch.Tensor]
+    targets: list[torch.Tensor]
+    frames: list[dict]
+    target_rows: list[dict]
+    num_current: int = 0
+    num_targets: int = 0
+
+
+def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset: int,
+                    fractions: Sequence[float], batch_size: int, acc: _Accumulator) -> None:
+    meta, length = episode.meta, episode.meta.length
+    views = [torch.from_numpy(episode.images[v]) for v in ("global", "wrist")]
+    anchors = torch.arange(length)
+    current = _batched(encoder.encode_current, [views[0][anchors], views[1][anchors]], batch_size)
+
+    segments = observation_segments(episode)
+    table = paired_target_table(segments, delta=local_offset, fractions=fractions)
+    keep = table["t"] < length  # the last observation has no action, so it is no anchor
+    t, target_t, valid = table["t"][keep], table["target_t"][keep], table["valid"][keep]
+    horizons = table["horizon"][keep]
+    pair_t, pair_h = torch.from_numpy(t[valid]), torch.from_numpy(target_t[valid])
+    targets = _batched(lambda g0, w0, g1, w1: encoder.encode_pair((g0, w0), (g1, w1)),
+                       [views[0][pair_t], views[1][pair_t], views[0][pair_h], views[1][pair_h]], batch_size)
+
+    target_row = np.full(len(t), -1, dtype=np.int64)
+    target_row[valid] = acc.num_targets + np.arange(int(valid.sum()))
+    for i in range(len(t)):
+        acc.target_rows.append({"episode_id": meta.episode_id, "t": int(t[i]),
+                                "horizon": horizons[i], "target_t": int(target_t[i]),
+                                "valid": bool(valid[i]),
+                                "target_row": int(target_row[i]) if valid[i] else None})
+    for step in range(length):
+        acc.frames.append({
+            "episode_id": meta.episode_id, "task": meta.task, "instruction": meta.instruction,
+            "t": step, "length": length, "outcome": meta.outcome,
+            "action_source": episode.action_source[step], "policy_version": episode.policy_version[step],
+            "round": meta.round, "segment": int(segments[step]), "feature_row": acc.num_current + step,
+            "proprio": episode.proprio[step].tolist(), "action": episode.actions[step].tolist()})
+    acc.current.append(current)
+    acc.targets.append(targets)
+    acc.num_current += length
+    acc.num_targets += len(targets)
+
+
+@torch.no_grad()
+def encode_collection(collection: Artifact, rows: Sequence[dict], encoder: FrozenVisualEncoder,
+                      out_dir: Path, *, local_offset: int, fractions: Sequence[float],
+                      batch_size: int) -> dict[str, int]:
+    """Write the features of ``rows`` (manifest rows of ``collection``) into ``out_dir``.
+
+    Censored episodes are skipped (never trained on); episodes without a step have no anchor.
+    """
+    acc = _Accumulator([], [], [], [])
+    usable = [row for row in sorted(rows, key=lambda r: r["episode_id"])
+              if row["outcome"] != "censored" and row["length"] > 0]
+    for row in tqdm(usable, desc="encode", unit="ep", dynamic_ncols=True):
+        episode = read_episode(episode_file(collection, row))
+        _encode_episode(episode, encoder, local_offset, fractions, batch_size, acc)
+    d_v, n_v = encoder.cfg.hidden_size, encoder.cfg.num_visual_tokens
+    empty = torch.empty(0, n_v, d_v, dtype=torch.float16)
+    save_file({"current": torch.cat(acc.current) if acc.current else empty,
+               "targets": torch.cat(acc.targets) if acc.targets else empty}, out_dir / FEATURES_FILE)
+    write_parquet(pa.Table.from_pylist(acc.frames, schema=FRAMES_SCHEMA), out_dir / FRAMES_FILE)
+    write_parquet(pa.Table.from_pylist(acc.target_rows, schema=TARGETS_SCHEMA), out_dir / TARGETS_INDEX_FILE)
+    save_encoder(encoder, out_dir / ENCODER_FILE)
+    return {"episodes": len(usable), "anchors": acc.num_current, "targets": acc.num_targets}
+
+
+@dataclass
+class Features:
+    """A features artifact loaded for training (tensors memory-mapped by safetensors)."""
+
+    current: torch.Tensor
+    targets: torch.Tensor
+    frames: pa.Table
+    targets_index: pa.Table
+
+
+def load_features(artifact: Artifact) -> Features:
+    tensors = load_file(artifact.file(FEATURES_FILE))
+    return Features(current=tensors["current"], targets=tensors["targets"],
+                    frames=pq.read_table(artifact.file(FRAMES_FILE)),
+                    targets_index=pq.read_table(artifact.file(TARGETS_INDEX_FILE)))

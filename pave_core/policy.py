@@ -1,0 +1,109 @@
+"""The online path only: ``load_policy(actor_dir).act(observation, instruction) -> (20, 7)``.
+
+Loads the frozen encoder, projector, LoRA backbone, placeholders and flow action expert, and
+nothing else: the local and multi-horizon predictors are neither built nor read from the
+checkpoint, and no paired-future encoder or critic exists here. The condition is fixed (positive
+by default, sec. 3.3) and the chunk is sampled with the configured Euler steps (4), the backbone
+running once per chunk.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import safe_open
+
+from pave_core.models.actor import CONFIG_FILE, WEIGHTS_FILE, WorldActionActor, parameter_counts
+from pave_core.models.config import ActorConfig
+from pave_core.models.tokenizer import Condition, load_tokenizer, tokenize_prompts
+from pave_core.normalizer import NORMALIZER_FILE, Normalizer
+from pave_core.sim.tasks import get_task
+
+_OFFLINE_PREFIXES = ("local_predictor.", "mh_predictor.")
+
+
+class Policy:
+    def __init__(self, actor: WorldActionActor, tokenizer, normalizer: Normalizer,
+                 condition: Condition, seed: int, offline_only_parameters: int) -> None:
+        self.actor, self.tokenizer, self.normalizer = actor.eval(), tokenizer, normalizer
+        self.condition = condition
+        self.generator = torch.Generator().manual_seed(seed)
+        self._prompts: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+        counts = parameter_counts(actor)
+        self.online_parameters = counts["online"]
+        self.offline_only_parameters = offline_only_parameters
+
+    def _prompt(self, instruction: str) -> tuple[torch.Tensor, torch.Tensor]:
+        if instruction not in self._prompts:
+            self._prompts[instruction] = tokenize_prompts(self.tokenizer, [instruction], [self.condition])
+        return self._prompts[instruction]
+
+    @torch.no_grad()
+    def act(self, observation, instruction: str) -> np.ndarray:
+        """A (H, 7) chunk of de-normalised actions in [-1, 1] from the current observation."""
+        n = self.normalizer
+        proprio = (np.asarray(observation.proprio, np.float32) - n.proprio_mean) / n.proprio_std
+        config = self.actor.config
+        noise = torch.randn((1, config.chunk_size, config.action_dim), generator=self.generator)
+        chunk = self.actor.act(torch.from_numpy(np.ascontiguousarray(observation.agentview))[None],
+                               torch.from_numpy(np.ascontiguousarray(observation.wrist))[None],
+                               torch.from_numpy(proprio)[None], *self._prompt(instruction), noise=noise)
+        return np.clip(chunk[0].numpy() * n.action_std + n.action_mean, -1.0, 1.0)
+
+
+def load_policy(actor_dir: Path | str, condition: Condition = "positive", seed: int = 0) -> Policy:
+    """The deployable actor of ``actor_dir`` with a fixed condition; ``seed`` seeds flow noise."""
+    actor_dir = Path(actor_dir)
+    saved = ActorConfig.model_validate_json((actor_dir / CONFIG_FILE).read_text())
+    # weights 0 = branches not built: the deployed module has no predictor at all
+    actor = WorldActionActor(saved.model_copy(update={"lambda_local": 0.0, "lambda_mh": 0.0}),
+                             load_pretrained=False)
+    state, offline = {}, 0
+    with safe_open(str(actor_dir / WEIGHTS_FILE), framework="pt") as weights:
+        for key in weights.keys():
+            if key.startswith(_OFFLINE_PREFIXES):
+                offline += int(np.prod(weights.get_slice(key).get_shape()))
+            else:
+                state[key] = weights.get_tensor(key)
+    actor.load_state_dict(state, strict=True)
+    return Policy(actor, load_tokenizer(actor_dir), Normalizer.load(actor_dir / NORMALIZER_FILE),
+                  condition, seed, offline)
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A picklable controller recipe for collection workers: a policy executing the first
+    ``execute_steps`` actions of each chunk before sampling the next one."""
+
+    actor_dir: str
+    policy_version: str
+    execute_steps: int = 8
+    condition: Condition = "positive"
+    seed: int = 0
+
+    def build(self, task: str) -> "PolicyController":
+        return PolicyController(load_policy(self.actor_dir, self.condition),
+                                get_task(task).instruction, self.execute_steps, self.policy_version, self.seed)
+
+
+class PolicyController:
+    action_source = "policy"
+
+    def __init__(self, policy: Policy, instruction: str, execute_steps: int, policy_version: str,
+                 seed: int) -> None:
+        self.policy, self.instruction, self.seed = policy, instruction, seed
+        self.execute_steps, self.policy_version = execute_steps, policy_version
+        self._queue: list[np.ndarray] = []
+
+    def reset(self, observation, episode_seed: int) -> None:
+        self._queue = []
+        self.policy.generator.manual_seed(self.seed * 1_000_003 + episode_seed)
+
+    def act(self, observation) -> np.ndarray:
+        if not self._queue:
+            self._queue = list(self.policy.act(observation, self.instruction)[: self.execute_steps])
+        return self._queue.pop(0)

@@ -1,0 +1,181 @@
+"""Actor training on cached frozen features (paper eq. 12), read top to bottom.
+
+1. ``build_training_set``: every anchor (episode, t) with its normalised 20-step action chunk and
+   per-step mask m^a (steps past the episode end or across a provenance break are masked, eq. 3),
+   normalised proprioception, the rows of its local and multi-horizon targets (-1 = invalid pair,
+   masked in eq. 6 and 11) and its advantage condition.
+2. ``train_actor``: AdamW on the trainable parameters (LoRA, placeholders, action expert,
+   predictors) with warm-up and cosine decay; each labelled condition is dropped to null with
+   probability ``label_dropout`` (sec. 3.3); flow noise and time come from the seeded generator.
+3. The checkpoint directory holds the actor (safetensors), its tokenizer and the normaliser.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import pyarrow as pa
+import torch
+from safetensors.torch import load_file
+from tqdm import tqdm
+
+from pave_core.features import Features
+from pave_core.models.actor import WEIGHTS_FILE, ActorBatch, WorldActionActor, parameter_counts, save_actor
+from pave_core.models.config import ActorConfig
+from pave_core.models.tokenizer import build_word_tokenizer, load_tokenizer, tokenize_prompts
+from pave_core.normalizer import NORMALIZER_FILE, Normalizer
+from pave_core.sim.tasks import TASKS
+from pave_core.targets import LOCAL_HORIZON, horizon_label
+
+CONDITIONS = ("positive", "negative", "null")
+
+
+@dataclass
+class TrainingSet:
+    current: torch.Tensor  # (F, N_v, d_v) float16, cached E(o_t)
+    targets: torch.Tensor  # (P, N_v, d_v) float16, cached E_pair
+    chunks: torch.Tensor  # (F, H, 7) normalised action chunks
+    chunk_mask: torch.Tensor  # (F, H) bool, m^a
+    proprio: torch.Tensor  # (F, 9) normalised
+    local_row: torch.Tensor  # (F,) int64, -1 where the pair is invalid
+    mh_rows: torch.Tensor  # (F, K) int64, -1 where invalid
+    instructions: list[str]  # (F,)
+    conditions: list[str]  # (F,) positive / negative / null before dropout
+    sample_weight: torch.Tensor  # (F,) relative sampling probability
+    normalizer: Normalizer
+
+
+def _chunks(frames: pa.Table, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Action chunk a_{t:t+H-1} of each anchor and its mask: valid where the step lies inside the
+    episode and in the anchor's provenance segment (endpoint replication is no real action)."""
+    episode = np.asarray(frames["episode_id"].to_pylist())
+    segment = frames["segment"].to_numpy()
+    actions = np.asarray(frames["action"].to_pylist(), np.float32)
+    count = len(actions)
+    steps = np.arange(count)[:, None] + np.arange(horizon)[None, :]
+    inside = steps < count
+    steps = np.minimum(steps, count - 1)
+    same = inside & (episode[steps] == episode[:, None]) & (segment[steps] == segment[:, None])
+    return actions[steps] * same[..., None], same
+
+
+def _target_rows(features: Features, fractions: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """(local_row (F,), mh_rows (F, K)) for the anchors of features.frames, -1 where invalid."""
+    index = features.targets_index
+    key = {(e, t): i for i, (e, t) in enumerate(zip(features.frames["episode_id"].to_pylist(),
+                                                    features.frames["t"].to_pylist()))}
+    columns = [LOCAL_HORIZON] + [horizon_label(rho) for rho in fractions]
+    rows = np.full((len(key), len(columns)), -1, dtype=np.int64)
+    column_of = {name: j for j, name in enumerate(columns)}
+    target_row = index["target_row"].to_pylist()
+    for e, t, h, r in zip(index["episode_id"].to_pylist(), index["t"].to_pylist(),
+                          index["horizon"].to_pylist(), target_row):
+        if r is not None and h in column_of:
+            rows[key[(e, t)], column_of[h]] = r
+    return rows[:, 0], rows[:, 1:]
+
+
+def build_training_set(features: Features, fractions: Sequence[float], horizon: int,
+                       condition_of: Callable[[dict], str | None]) -> TrainingSet:
+    """Anchors of ``features`` whose ``condition_of(frame_row)`` is not None (None = not trained on)."""
+    frames = features.frames
+    chunks, mask = _chunks(frames, horizon)
+    local_row, mh_rows = _target_rows(features, fractions)
+    conditions = [condition_of(row) for row in frames.to_pylist()]
+    keep = np.array([c is not None for c in conditions])
+    if not keep.any():
+        raise ValueError("no anchor to train on (no successful demonstration?)")
+    proprio = np.asarray(frames["proprio"].to_pylist(), np.float32)
+    actions = np.asarray(frames["action"].to_pylist(), np.float32)
+    normalizer = Normalizer.fit(actions[keep], proprio[keep])
+    chunks = (chunks - normalizer.action_mean) / normalizer.action_std * mask[..., None]
+    rows = torch.from_numpy(frames["feature_row"].to_numpy()[keep])
+    return TrainingSet(
+        current=features.current[rows], targets=features.targets,
+        chunks=torch.from_numpy(chunks[keep].astype(np.float32)), chunk_mask=torch.from_numpy(mask[keep]),
+        proprio=torch.from_numpy(((proprio - normalizer.proprio_mean) / normalizer.proprio_std)[keep]),
+        local_row=torch.from_numpy(local_row[keep]), mh_rows=torch.from_numpy(mh_rows[keep]),
+        instructions=[i for i, k in zip(frames["instruction"].to_pylist(), keep) if k],
+        conditions=[c for c in conditions if c is not None],
+        sample_weight=torch.ones(int(keep.sum())), normalizer=normalizer)
+
+
+def make_tokenizer(config: ActorConfig):
+    """Word-level tokenizer over every task's instruction (so it is the same in every round), or the
+    local Qwen tokenizer for a pretrained backbone."""
+    if config.backbone.pretrained_path is not None:
+        return load_tokenizer(config.backbone.pretrained_path)
+    return build_word_tokenizer([task.instruction for task in TASKS.values()], config.backbone.vocab_size)
+
+
+def _gather_targets(data: TrainingSet, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Target tokens for target rows (any shape); invalid rows (-1) give zeros and mask 0."""
+    valid = rows >= 0
+    tokens = data.targets[rows.clamp(min=0)].float() * valid[..., None, None]
+    return tokens, valid.float()
+
+
+def make_batch(data: TrainingSet, idx: torch.Tensor, tokenizer, config: ActorConfig,
+               generator: torch.Generator, label_dropout: float) -> ActorBatch:
+    conditions = [data.conditions[i] for i in idx.tolist()]
+    dropped = torch.rand(len(conditions), generator=generator) < label_dropout
+    conditions = ["null" if drop else c for c, drop in zip(conditions, dropped.tolist())]
+    prompt_ids, prompt_mask = tokenize_prompts(tokenizer, [data.instructions[i] for i in idx.tolist()], conditions)
+    batch: ActorBatch = {
+        "current_tokens": data.current[idx].float(), "prompt_ids": prompt_ids, "prompt_mask": prompt_mask,
+        "actions": data.chunks[idx], "action_mask": data.chunk_mask[idx].float(), "proprio": data.proprio[idx]}
+    if config.lambda_local > 0:
+        batch["local_targets"], batch["local_mask"] = _gather_targets(data, data.local_row[idx])
+    if config.lambda_mh > 0:
+        batch["mh_targets"], batch["mh_mask"] = _gather_targets(data, data.mh_rows[idx])
+    return batch
+
+
+def _learning_rate(step: int, base: float, warmup: int, total: int) -> float:
+    if step < warmup:
+        return base * (step + 1) / warmup
+    progress = (step - warmup) / max(1, total - warmup)
+    return base * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
+def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_dir: Path, *, steps: int,
+                batch_size: int, lr: float, weight_decay: float, warmup_steps: int, label_dropout: float,
+                seed: int, log_every: int, init_from: Path | None = None) -> list[dict]:
+    """Train and save an actor into ``out_dir``; returns the training log rows."""
+    torch.manual_seed(seed)
+    actor = WorldActionActor(config, load_pretrained=init_from is None)
+    if init_from is not None:  # later rounds restart from the base actor (sec. 3.3)
+        actor.load_state_dict(load_file(init_from / WEIGHTS_FILE), strict=True)
+    # the encoder that made the cached features is the one the deployed actor must run
+    actor.encoder.load_state_dict(load_file(encoder_file), strict=True)
+    actor.train()
+    tokenizer = make_tokenizer(config)
+    parameters = actor.trainable_parameters()
+    optimizer = torch.optim.AdamW(parameters, lr=lr, weight_decay=weight_decay)
+    generator = torch.Generator().manual_seed(seed)
+    log = []
+    bar = tqdm(range(steps), desc="actor", unit="step", dynamic_ncols=True)
+    for step in bar:
+        for group in optimizer.param_groups:
+            group["lr"] = _learning_rate(step, lr, warmup_steps, steps)
+        idx = torch.multinomial(data.sample_weight, batch_size, replacement=True, generator=generator)
+        losses = actor.forward_train(make_batch(data, idx, tokenizer, config, generator, label_dropout))
+        optimizer.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(parameters, 1.0)
+        optimizer.step()
+        if step % log_every == 0 or step == steps - 1:
+            row = {"step": step, **{k: v.item() for k, v in losses.items()}, "lr": optimizer.param_groups[0]["lr"]}
+            log.append(row)
+            bar.set_postfix(loss=f"{row['loss']:.3f}", fm=f"{row['fm']:.3f}")
+    actor.eval()
+    save_actor(actor, out_dir)
+    tokenizer.save_pretrained(str(out_dir))
+    data.normalizer.save(out_dir / NORMALIZER_FILE)
+    (out_dir / "parameters.json").write_text(json.dumps(parameter_counts(actor), indent=2) + "\n")
+    return log
