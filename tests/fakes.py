@@ -17,6 +17,10 @@ class FakeObservation:
     gripper_qpos: np.ndarray
     object_pos: np.ndarray
 
+    @property
+    def proprio(self) -> np.ndarray:
+        return np.concatenate([self.eef_pos, self.eef_quat, self.gripper_qpos]).astype(np.float32)
+
 
 @dataclass(frozen=True)
 class FakeStep:

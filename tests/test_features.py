@@ -1,0 +1,78 @@
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from pave_core.artifacts import open_artifact
+from pave_core.episodes.manifest import episode_file, read_manifest
+from pave_core.episodes.mcap_episode import Episode, read_episode
+from pave_core.features import (ENCODER_FILE, FEATURES_FILE, FRAMES_FILE, TARGETS_INDEX_FILE, build_encoder,
+                                encode_collection, load_encoder, observation_segments)
+from pave_core.models.config import EncoderConfig
+from tests.fakes import FakeEnvSpec
+from tests.test_collect import JOBS, _collect
+
+torch.set_num_threads(1)
+
+
+def _episode(sources, versions):
+    return Episode(meta=None, images={}, proprio=np.zeros((len(sources) + 1, 9)), object_pos=None,
+                   actions=np.zeros((len(sources), 7)), action_source=sources, policy_version=versions,
+                   rewards=None, success=None)
+
+
+def test_observation_segments_follow_provenance_of_the_action_taken():
+    episode = _episode(["policy", "policy", "correction", "correction", "policy"], ["a"] * 5)
+    assert observation_segments(episode).tolist() == [0, 0, 1, 1, 2, 2]
+    episode = _episode(["policy"] * 3, ["a", "b", "b"])
+    assert observation_segments(episode).tolist() == [0, 1, 1, 1]
+
+
+@pytest.fixture(scope="module")
+def encoded(tmp_path_factory):
+    root = tmp_path_factory.mktemp("features")
+    collection = open_artifact(_collect(root / "demo", env=FakeEnvSpec(image_size=64), jobs=JOBS[:3]))
+    rows = list(read_manifest(collection, "demo").iter_rows(named=True))
+    encoder = build_encoder(EncoderConfig(), init_seed=0)
+    (root / "out").mkdir()
+    counts = encode_collection(collection, rows, encoder, root / "out", local_offset=2,
+                               fractions=(0.5, 1.0), batch_size=4)
+    return collection, rows, encoder, root / "out", counts
+
+
+def test_one_row_per_anchor_and_per_pair(encoded):
+    collection, rows, encoder, out, counts = encoded
+    lengths = [row["length"] for row in rows]  # fake episodes: 3, 4, 5 steps
+    frames = pq.read_table(out / FRAMES_FILE)
+    index = pq.read_table(out / TARGETS_INDEX_FILE)
+    tensors = load_file(out / FEATURES_FILE)
+    assert counts["anchors"] == sum(lengths) == frames.num_rows == tensors["current"].shape[0]
+    assert index.num_rows == 3 * sum(lengths)  # local + two fractions per anchor
+    assert tensors["current"].shape[1:] == (encoder.cfg.num_visual_tokens, encoder.cfg.hidden_size)
+    assert tensors["current"].dtype == torch.float16
+    assert sorted(set(index["horizon"].to_pylist())) == ["0.5", "1.0", "local"]
+
+
+def test_cached_tensors_are_the_encoder_outputs(encoded):
+    collection, rows, encoder, out, _ = encoded
+    episode = read_episode(episode_file(collection, rows[1]))  # 4 steps, T = 4
+    g, w = (torch.from_numpy(episode.images[v]) for v in ("global", "wrist"))
+    frames = pq.read_table(out / FRAMES_FILE).to_pylist()
+    index = pq.read_table(out / TARGETS_INDEX_FILE).to_pylist()
+    tensors = load_file(out / FEATURES_FILE)
+    frame = next(f for f in frames if f["episode_id"] == rows[1]["episode_id"] and f["t"] == 1)
+    torch.testing.assert_close(tensors["current"][frame["feature_row"]],
+                               encoder.encode_current(g[1:2], w[1:2])[0].half())
+    pair = next(r for r in index if r["episode_id"] == rows[1]["episode_id"] and r["t"] == 1
+                and r["horizon"] == "local")
+    assert pair["target_t"] == 3 and pair["valid"]  # min(1 + 2, 4)
+    torch.testing.assert_close(tensors["targets"][pair["target_row"]],
+                               encoder.encode_pair((g[1:2], w[1:2]), (g[3:4], w[3:4]))[0].half())
+
+
+def test_encoder_weights_travel_with_the_features(encoded):
+    _, _, encoder, out, _ = encoded
+    reloaded = load_encoder(EncoderConfig(), out / ENCODER_FILE)
+    image = torch.randint(0, 256, (1, 64, 64, 3), dtype=torch.uint8)
+    torch.testing.assert_close(reloaded.encode_current(image, image), encoder.encode_current(image, image))

@@ -1,0 +1,71 @@
+import numpy as np
+import pyarrow as pa
+import pytest
+import torch
+from safetensors import safe_open
+
+from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.features import ENCODER_FILE, load_features
+from pave_core.models.actor import WEIGHTS_FILE, load_actor
+from pave_core.models.config import ActorConfig
+from pave_core.policy import load_policy
+from pave_core.train.actor import _chunks, build_training_set, train_actor
+from tests.fakes import FakeEnv, FakeEnvSpec
+from tests.test_features import encoded  # noqa: F401  (fixture)
+
+
+def test_chunk_mask_stops_at_episode_end_and_segment_break():
+    frames = pa.table({"episode_id": ["a"] * 4 + ["b"] * 2, "segment": [0, 0, 1, 1, 0, 0],
+                       "action": [[float(i)] * 7 for i in range(6)]})
+    chunks, mask = _chunks(frames, horizon=3)
+    assert mask.tolist() == [[True, True, False], [True, False, False], [True, True, False],
+                             [True, False, False], [True, True, False], [True, False, False]]
+    assert chunks[2, :, 0].tolist() == [2.0, 3.0, 0.0]  # masked steps hold zeros, not episode b
+
+
+@pytest.fixture(scope="module")
+def trained(encoded, tmp_path_factory):  # noqa: F811
+    _, _, _, out, _ = encoded
+    root = tmp_path_factory.mktemp("actor")
+    with ArtifactWriter(root / "features", kind="features", stage="t", round=0, config_hash="c") as tmp:
+        for f in out.iterdir():
+            (tmp / f.name).write_bytes(f.read_bytes())
+    features = load_features(open_artifact(root / "features"))
+    config = ActorConfig.tiny().model_copy(update={"local_offset": 2, "horizon_fractions": (0.5, 1.0)})
+    data = build_training_set(features, config.horizon_fractions, config.chunk_size, lambda row: "positive")
+    (root / "actor").mkdir()
+    log = train_actor(config, root / "features" / ENCODER_FILE, data, root / "actor", steps=3, batch_size=4,
+                      lr=1e-3, weight_decay=0.0, warmup_steps=1, label_dropout=0.3, seed=0, log_every=1)
+    return root / "actor", data, log
+
+
+def test_training_writes_a_loadable_actor_and_a_log(trained):
+    actor_dir, data, log = trained
+    assert [row["step"] for row in log] == [0, 1, 2] and all(np.isfinite(row["loss"]) for row in log)
+    assert all(row["local"] > 0 and row["mh"] > 0 for row in log)
+    assert (actor_dir / "normalizer.json").is_file() and (actor_dir / "tokenizer.json").is_file()
+
+
+def test_policy_loads_no_offline_weights_and_acts_like_the_actor(trained):
+    actor_dir, data, _ = trained
+    policy = load_policy(actor_dir)
+    assert policy.actor.local_predictor is None and policy.actor.mh_predictor is None
+    with safe_open(str(actor_dir / WEIGHTS_FILE), framework="pt") as weights:
+        offline = [k for k in weights.keys() if "predictor" in k]
+    assert offline and policy.offline_only_parameters > 0
+    loaded = set(policy.actor.state_dict())
+    assert not loaded & set(offline)
+
+    observation = FakeEnv(FakeEnvSpec(image_size=64)).reset(3)
+    chunk = policy.act(observation, "lift the red cube")
+    assert chunk.shape == (20, 7) and np.all(np.abs(chunk) <= 1.0)
+    # the same noise through the full training-time actor gives the same chunk
+    full = load_actor(actor_dir).eval()
+    n = policy.normalizer
+    policy.generator.manual_seed(5)
+    noise = torch.randn((1, 20, 7), generator=torch.Generator().manual_seed(5))
+    ids, mask = policy._prompt("lift the red cube")
+    proprio = torch.from_numpy((observation.proprio - n.proprio_mean) / n.proprio_std)[None].float()
+    expected = full.act(torch.from_numpy(observation.agentview)[None], torch.from_numpy(observation.wrist)[None],
+                        proprio, ids, mask, noise=noise)[0].numpy() * n.action_std + n.action_mean
+    np.testing.assert_allclose(policy.act(observation, "lift the red cube"), np.clip(expected, -1, 1), atol=1e-5)
