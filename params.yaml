@@ -33,6 +33,7 @@ encode:
 actor:
   lambda_local: 0.5
   lambda_mh: 0.5
+  use_vision: true
   steps: 6000
   batch_size: 32
   lr: 0.0003

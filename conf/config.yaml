@@ -49,6 +49,8 @@ actor:
   # eq. 12 loss weights (paper: 0.5 each); 0 removes a branch (the ablations of Table 11).
   lambda_local: 0.5
   lambda_mh: 0.5
+  # false = the blind control: same model and budget with the visual tokens zeroed.
+  use_vision: true
   # Optimizer updates and batch (paper: 30,000 updates at batch 128 on GPUs).
   steps: 6000
   batch_size: 32

@@ -100,6 +100,7 @@ class EncodeParams(_Section):
 class ActorParams(_Section):
     lambda_local: float = Field(default=0.5, ge=0.0, description="eq. 12 weight of L_local (0 drops it).")
     lambda_mh: float = Field(default=0.5, ge=0.0, description="eq. 12 weight of L_MH (0 drops it).")
+    use_vision: bool = Field(default=True, description="False: the blind (proprio-only) control.")
     steps: int = Field(default=6000, ge=1, description="Optimizer updates (paper: 30,000 on GPUs).")
     batch_size: int = Field(default=32, ge=1)
     lr: float = Field(default=3e-4, gt=0.0)

@@ -34,7 +34,8 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     config = actor_config_from_params(
         params.model.preset, encoder_path=params.model.encoder_path, backbone_path=params.model.backbone_path,
         local_offset=features.meta["local_offset"], fractions=tuple(features.meta["fractions"]),
-        lambda_local=params.actor.lambda_local, lambda_mh=params.actor.lambda_mh)
+        lambda_local=params.actor.lambda_local, lambda_mh=params.actor.lambda_mh,
+        use_vision=params.actor.use_vision)
     if config.encoder.model_dump() != features.meta["encoder"]:
         raise StageError(f"{features.path}: made with another encoder config than params.model gives")
     data = build_training_set(load_features(features), config.horizon_fractions, config.chunk_size,

@@ -61,7 +61,8 @@ class WorldActionActor(nn.Module):
 
     def forward_train(self, batch: ActorBatch) -> dict[str, Tensor]:
         """eq. 12 on one batch; returns the total and its three terms (a skipped term is 0)."""
-        visual, placeholders = self.backbone(batch["current_tokens"], batch["prompt_ids"], batch["prompt_mask"])
+        visual, placeholders = self.backbone(self._visual_input(batch["current_tokens"]), batch["prompt_ids"],
+                                             batch["prompt_mask"])
         # Padded steps still enter the DiT's self-attention through x_tau; zeroing them first keeps
         # their content (endpoint replicas, non-finite values) from leaking into valid steps.
         action_mask = batch["action_mask"]
@@ -101,9 +102,13 @@ class WorldActionActor(nn.Module):
         Encoder and backbone run once, then `num_flow_steps` Euler steps of the action expert;
         no predictor, paired-future encoding or critic is executed. Call `.eval()` first.
         """
-        tokens = self.encoder.encode_current(agentview, wrist)
+        tokens = self._visual_input(self.encoder.encode_current(agentview, wrist))
         _, placeholders = self.backbone(tokens, prompt_ids, prompt_mask)
         return sample_actions(self.action_expert, placeholders, proprio, self.config.num_flow_steps, noise)
+
+    def _visual_input(self, tokens: Tensor) -> Tensor:
+        # The blind control (proprio-only) keeps the architecture and sees constant visual tokens.
+        return tokens if self.config.use_vision else torch.zeros_like(tokens)
 
     def trainable_parameters(self) -> list[nn.Parameter]:
         return [p for p in self.parameters() if p.requires_grad]

@@ -175,6 +175,9 @@ class ActorConfig(_Frozen):
     horizon_fractions: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
     # Euler steps of deployment sampling (Table 1).
     num_flow_steps: int = 4
+    # False = the blind control: same model and budget, visual tokens replaced by zeros, so a success
+    # rate can be read against what proprioception and the instruction alone achieve.
+    use_vision: bool = True
 
     @model_validator(mode="after")
     def _check(self) -> ActorConfig:
@@ -240,6 +243,7 @@ def actor_config_from_params(
     fractions: tuple[float, ...],
     lambda_local: float = 0.5,
     lambda_mh: float = 0.5,
+    use_vision: bool = True,
 ) -> ActorConfig:
     """The preset with the pipeline's choices applied (validated like any config)."""
     base = ActorConfig.paper() if preset == "paper" else ActorConfig.tiny()
@@ -247,5 +251,5 @@ def actor_config_from_params(
     fields["encoder"]["pretrained_path"] = encoder_path
     fields["backbone"]["pretrained_path"] = backbone_path
     fields.update(local_offset=local_offset, horizon_fractions=tuple(fractions),
-                  lambda_local=lambda_local, lambda_mh=lambda_mh)
+                  lambda_local=lambda_local, lambda_mh=lambda_mh, use_vision=use_vision)
     return ActorConfig.model_validate(fields)
