@@ -6,6 +6,9 @@ from pave_core.models import WorldActionActor, tokenize_prompts
 def test_blind_control_ignores_the_images(config, tokenizer):
     torch.manual_seed(0)
     actor = WorldActionActor(config.model_copy(update={"use_vision": False}), load_pretrained=False).eval()
+    with torch.no_grad():  # the DiT's zero-initialised output layer would make every chunk pure noise
+        for parameter in actor.action_expert.parameters():
+            parameter.add_(torch.randn_like(parameter) * 0.05)
     ids, mask = tokenize_prompts(tokenizer, ["lift the red cube"], ["positive"])
     size = config.encoder.crop_size
     proprio, noise = torch.randn(1, config.proprio_dim), torch.randn(1, config.chunk_size, config.action_dim)
