@@ -29,6 +29,7 @@ stages:
       - pave_core/features.py
       - pave_core/targets.py
       - pave_core/models
+      - pave_core/sim/tasks.py
       - pave_core/artifacts.py
       - pave_core/config.py
       - pave_core/episodes

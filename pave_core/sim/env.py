@@ -1,0 +1,324 @@
+"""Deterministic robosuite (Panda) environments with two fast 64x64 cameras.
+
+``make_env(task)`` builds a :class:`SimEnv` around a robosuite environment:
+
+* controller: robosuite's ``BASIC`` composite config for Panda, whose arm part is
+  ``OSC_POSE`` with delta input; actions are 7-D in [-1, 1]:
+  ``(dx, dy, dz, dax, day, daz, gripper)``, the deltas scaled by robosuite to at most
+  0.05 m / 0.5 rad per step, gripper -1 = open, +1 = close. Control at 20 Hz.
+* cameras: ``agentview`` (global) and ``robot0_eye_in_hand`` (wrist), rendered by
+  :class:`pave_core.sim.render.CameraRenderer` (no reflections/shadows/multisampling,
+  frustum culling), returned upright.
+* observations are read from the simulator state *after* the step. (robosuite's own
+  observables are sampled on the first physics sub-step of each control step, i.e. they
+  lag one control step behind; they are disabled here.)
+* ``reset(init_state_id)`` re-seeds robosuite's environment RNG (which drives object
+  placement and the robot's initial joint noise) from a stable hash of
+  ``(task, init_state_id)``, so the initial state is a pure function of that pair. The
+  model itself is built with a fixed per-task seed (robosuite draws e.g. Lift's cube size
+  at build time), so all builds of a task are identical.
+
+robosuite and mujoco are imported lazily (on the first ``make_env``), with
+``MUJOCO_GL=egl`` as the default and robosuite's console logger limited to errors (set
+``PAVE_SIM_VERBOSE=1`` to keep its warnings).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+
+from pave_core.sim.tasks import TaskSpec, get_task
+
+if TYPE_CHECKING:
+    from pave_core.sim.render import CameraRenderer
+
+__all__ = [
+    "ACTION_DIM",
+    "CAMERA_NAMES",
+    "CONTROL_FREQ",
+    "Observation",
+    "SimEnv",
+    "StepResult",
+    "build_seed",
+    "init_state_seed",
+    "make_env",
+]
+
+ACTION_DIM = 7
+CONTROL_FREQ = 20
+#: robosuite camera names, in the order (global, wrist).
+CAMERA_NAMES = ("agentview", "robot0_eye_in_hand")
+_ROBOSUITE_LOGGER = "robosuite_logs"
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """One observation.
+
+    Attributes:
+        agentview: global camera image, (H, W, 3) uint8, upright (row 0 = top).
+        wrist: wrist camera (``robot0_eye_in_hand``) image, (H, W, 3) uint8, upright.
+        eef_pos: end-effector site position in the world frame, (3,) float64 [m].
+        eef_quat: end-effector orientation, (4,) float64, **xyzw** (scalar last), as
+            robosuite's ``robot0_eef_quat`` (orientation of the gripper's eef body).
+        gripper_qpos: the two finger joint positions, (2,) float64.
+        object_pos: privileged position(s) of the task's main object(s), flattened
+            float64: Lift cube (3,), Stack cubeA (red) then cubeB (green) (6,),
+            PickPlaceCan can (3,).
+    """
+
+    agentview: np.ndarray
+    wrist: np.ndarray
+    eef_pos: np.ndarray
+    eef_quat: np.ndarray
+    gripper_qpos: np.ndarray
+    object_pos: np.ndarray
+
+    @property
+    def proprio(self) -> np.ndarray:
+        """concat(eef_pos, eef_quat, gripper_qpos) as (9,) float32."""
+        return np.concatenate([self.eef_pos, self.eef_quat, self.gripper_qpos]).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Result of :meth:`SimEnv.step`.
+
+    Attributes:
+        observation: observation after the step.
+        reward: robosuite's sparse reward (1.0 when the task is solved, else 0.0).
+        success: ``env._check_success()`` after the step.
+    """
+
+    observation: Observation
+    reward: float
+    success: bool
+
+
+def _stable_seed(key: str) -> int:
+    digest = hashlib.sha256(key.encode()).digest()
+    return int.from_bytes(digest[:8], "little") >> 1
+
+
+def init_state_seed(task: str, init_state_id: int) -> int:
+    """Stable 63-bit seed for ``(task, init_state_id)`` (sha256; not Python's ``hash``)."""
+    return _stable_seed(f"pave-sim/{task}/{int(init_state_id)}")
+
+
+def build_seed(task: str) -> int:
+    """Seed of robosuite's RNG while the model is built (e.g. Lift's cube size is drawn
+    then, once per environment object): fixed per task, so every build is identical."""
+    return _stable_seed(f"pave-sim/{task}/build")
+
+
+class _BelowError(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno >= logging.ERROR
+
+
+def _import_robosuite():
+    """Import robosuite with EGL as the default GL backend and its logger quietened."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    if not os.environ.get("PAVE_SIM_VERBOSE"):
+        logger = logging.getLogger(_ROBOSUITE_LOGGER)
+        # A logger filter, because robosuite resets its logger's level when it is imported.
+        if not any(isinstance(f, _BelowError) for f in logger.filters):
+            logger.addFilter(_BelowError())
+    import robosuite
+
+    return robosuite
+
+
+def _object_reader(task: str, env: Any) -> Callable[[], np.ndarray]:
+    data = env.sim.data
+    if task == "Lift":
+        ids = [env.cube_body_id]
+    elif task == "Stack":
+        ids = [env.cubeA_body_id, env.cubeB_body_id]
+    elif task == "PickPlaceCan":
+        ids = [env.obj_body_id["Can"]]
+    else:  # pragma: no cover - guarded by the registry
+        raise AssertionError(task)
+    return lambda: np.array(data.body_xpos[ids], dtype=np.float64).reshape(-1)
+
+
+class SimEnv:
+    """A deterministic robosuite task with two cameras. Build it with :func:`make_env`.
+
+    Use as a context manager or call :meth:`close`. Not thread-safe; one GL context per
+    env, made current on every render, so several envs may live in one process.
+    """
+
+    def __init__(self, spec: TaskSpec, image_size: int = 64, *, render: bool = True) -> None:
+        if int(image_size) < 8:
+            raise ValueError(f"image_size must be >= 8, got {image_size}")
+        robosuite = _import_robosuite()
+        from robosuite.controllers import load_composite_controller_config
+        from robosuite.utils.transform_utils import convert_quat
+
+        from pave_core.sim.render import CameraRenderer
+
+        self.spec = spec
+        self.image_size = int(image_size)
+        controller = load_composite_controller_config(controller="BASIC", robot="Panda")
+        self._env = robosuite.make(
+            spec.env_name,
+            robots="Panda",
+            controller_configs=controller,
+            has_renderer=False,
+            has_offscreen_renderer=False,  # we render ourselves (CameraRenderer)
+            use_camera_obs=False,
+            use_object_obs=True,
+            reward_shaping=False,
+            control_freq=CONTROL_FREQ,
+            horizon=spec.horizon,
+            ignore_done=True,  # the caller owns the horizon
+            hard_reset=False,  # keep model, sim and GL context across resets
+            seed=build_seed(spec.name),
+        )
+        env = self._env
+        if env.action_dim != ACTION_DIM:  # pragma: no cover - robosuite config drift
+            raise RuntimeError(f"expected a {ACTION_DIM}-D action space, got {env.action_dim}")
+        # Our observations are read directly from the sim after each step.
+        for name in list(env._observables):
+            env.modify_observable(name, "enabled", False)
+
+        robot = env.robots[0]
+        data = env.sim.data
+        eef_site = robot.eef_site_id["right"]
+        eef_body = robot.robot_model.eef_name["right"]
+        finger_qpos = list(robot._ref_gripper_joint_pos_indexes["right"])
+        self._eef_pos = lambda: np.array(data.site_xpos[eef_site], dtype=np.float64)
+        self._eef_quat = lambda: np.asarray(
+            convert_quat(np.array(data.get_body_xquat(eef_body)), to="xyzw"), dtype=np.float64
+        )
+        self._gripper_qpos = lambda: np.array(data.qpos[finger_qpos], dtype=np.float64)
+        self._object_pos = _object_reader(spec.name, env)
+
+        self._renderer: CameraRenderer | None = None
+        self._blank = np.zeros((self.image_size, self.image_size, 3), dtype=np.uint8)
+        if render:
+            try:
+                self._renderer = CameraRenderer(
+                    env.sim.model._model, data._data, self.image_size, self.image_size
+                )
+            except BaseException:
+                env.close()
+                raise
+            self._cam_ids = tuple(self._renderer.camera_id(c) for c in CAMERA_NAMES)
+        self._steps = 0
+        self._needs_reset = True
+        self._closed = False
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def task(self) -> str:
+        return self.spec.name
+
+    @property
+    def horizon(self) -> int:
+        """Maximum episode length (M_task) in control steps."""
+        return self.spec.horizon
+
+    @property
+    def instruction(self) -> str:
+        return self.spec.instruction
+
+    @property
+    def steps(self) -> int:
+        """Control steps taken since the last reset."""
+        return self._steps
+
+    @property
+    def raw(self) -> Any:
+        """The underlying robosuite environment (for inspection; do not step it directly)."""
+        return self._env
+
+    # ------------------------------------------------------------------ API
+    def reset(self, init_state_id: int) -> Observation:
+        """Reset to the initial state numbered ``init_state_id`` (deterministic)."""
+        self._check_open()
+        if isinstance(init_state_id, bool) or not isinstance(init_state_id, (int, np.integer)):
+            raise TypeError(f"init_state_id must be an int, got {type(init_state_id).__name__}")
+        if init_state_id < 0:
+            raise ValueError(f"init_state_id must be >= 0, got {init_state_id}")
+        seed = init_state_seed(self.spec.name, int(init_state_id))
+        # Placement samplers and robot.reset hold a reference to env.rng: reseed it in place.
+        self._env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+        self._env.reset()
+        self._steps = 0
+        self._needs_reset = False
+        return self._observe()
+
+    def step(self, action: np.ndarray) -> StepResult:
+        """Apply one 7-D action (clipped to [-1, 1]) for one control step (1/20 s)."""
+        self._check_open()
+        if self._needs_reset:
+            raise RuntimeError("call reset(init_state_id) before step()")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (ACTION_DIM,):
+            raise ValueError(f"action must have shape ({ACTION_DIM},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a}")
+        _, reward, _, _ = self._env.step(np.clip(a, -1.0, 1.0))
+        self._steps += 1
+        success = bool(self._env._check_success())
+        return StepResult(observation=self._observe(), reward=float(reward), success=success)
+
+    def success(self) -> bool:
+        """Whether the task is solved in the current state."""
+        return bool(self._env._check_success())
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self._renderer is not None:
+                self._renderer.close()
+        finally:
+            self._env.close()
+
+    def __enter__(self) -> "SimEnv":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ internals
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("environment is closed")
+
+    def _observe(self) -> Observation:
+        if self._renderer is None:
+            agentview, wrist = self._blank.copy(), self._blank.copy()
+        else:
+            agentview = self._renderer.render(self._cam_ids[0])
+            wrist = self._renderer.render(self._cam_ids[1])
+        return Observation(
+            agentview=agentview,
+            wrist=wrist,
+            eef_pos=self._eef_pos(),
+            eef_quat=self._eef_quat(),
+            gripper_qpos=self._gripper_qpos(),
+            object_pos=self._object_pos(),
+        )
+
+
+def make_env(task: str, image_size: int = 64, *, render: bool = True) -> SimEnv:
+    """Build the :class:`SimEnv` for registered task ``task`` (see ``pave_core.sim.tasks``).
+
+    ``render=False`` skips the cameras (images are all-zero arrays of the usual shape); it
+    is ~4x faster and meant for evaluating scripted experts, not for recording data.
+
+    Raises:
+        UnknownTaskError: for an unregistered task name.
+    """
+    return SimEnv(get_task(task), image_size=image_size, render=render)

@@ -1,0 +1,65 @@
+import numpy as np
+import pytest
+
+from pave_core.sim.env import make_env
+from pave_core.sim.experts import make_expert
+from pave_core.sim.tasks import get_task
+from pave_core.sim.experts import finger_axis_angle
+
+pytestmark = pytest.mark.sim
+
+# A few init states per task (the full measurement is benchmarks/bench_collect.py
+# --experts). Cameras are off: the physics is the same (test_env.py checks it).
+CASES = {"Lift": [0, 1, 2], "Stack": [0, 7, 13], "PickPlaceCan": [5, 8]}
+
+
+def run_episode(task, init_id, env):
+    expert = make_expert(task)
+    obs = env.reset(init_id)
+    expert.reset(obs)
+    actions = []
+    for _ in range(get_task(task).horizon):
+        a = expert.act(obs)
+        actions.append(a)
+        res = env.step(a)
+        obs = res.observation
+        if res.success:
+            return True, np.array(actions)
+    return False, np.array(actions)
+
+
+@pytest.mark.parametrize("task", list(CASES))
+def test_expert_succeeds(task):
+    with make_env(task, render=False) as env:
+        for init_id in CASES[task]:
+            ok, actions = run_episode(task, init_id, env)
+            assert ok, f"{task} expert failed on init_state_id={init_id}"
+            assert actions.shape[1] == 7 and actions.dtype == np.float32
+            assert np.all(np.abs(actions) <= 1.0)
+            assert set(np.unique(actions[:, 6])) <= {-1.0, 1.0}
+            if task != "Stack":
+                assert np.all(actions[:, 3:6] == 0.0)  # position-only
+
+
+def test_expert_deterministic():
+    with make_env("Lift", render=False) as env:
+        _, a = run_episode("Lift", 3, env)
+        _, b = run_episode("Lift", 3, env)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_expert_requires_reset():
+    from pave_core.sim.env import Observation
+
+    z = np.zeros(3)
+    obs = Observation(np.zeros((2, 2, 3), np.uint8), np.zeros((2, 2, 3), np.uint8), z, np.array([1.0, 0, 0, 0]), np.zeros(2), z)
+    with pytest.raises(RuntimeError):
+        make_expert("Lift").act(obs)
+
+
+def test_finger_axis_angle():
+    # Identity orientation: the fingers lie on the world y axis.
+    assert np.isclose(finger_axis_angle(np.array([0.0, 0.0, 0.0, 1.0])), np.pi / 2)
+    # Panda start pose (180 deg about x): still along y (as a line).
+    ang = finger_axis_angle(np.array([1.0, 0.0, 0.0, 0.0]))
+    assert np.isclose(abs(ang), np.pi / 2)
