@@ -48,3 +48,22 @@ evaluate:
   condition: positive
   seed: 0
   workers: 2
+collect_rollouts:
+  episodes_per_task: 16
+  execute_steps: 8
+  seed: 0
+  workers: 2
+critic:
+  kind: distributional
+  steps: 1500
+  batch_size: 64
+  lr: 0.0003
+  cross_fit_folds: 0
+  calibration_bins: 10
+  seed: 0
+advantages:
+  n_step: 20
+relabel:
+  top_fraction: 0.3
+evolve:
+  demo_share: 0.75

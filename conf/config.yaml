@@ -71,3 +71,36 @@ evaluate:
   condition: positive
   seed: 0
   workers: 2
+
+collect_rollouts:
+  # New evolution-split episodes per task and round, with the previous round's actor (positive
+  # condition). Paper: 96 episodes per round over its suites.
+  episodes_per_task: 16
+  execute_steps: 8
+  seed: 0
+  workers: 2
+
+critic:
+  # distributional: 201 two-hot bins on [-1, 0] (paper); scalar: regression (Table 12 ablation).
+  kind: distributional
+  # Updates of each round's fresh critic (paper: 8,000).
+  steps: 1500
+  batch_size: 64
+  lr: 3.0e-4
+  # 0: in-sample scoring as in the paper; K >= 2: trajectory-level K-fold cross-fitting.
+  cross_fit_folds: 0
+  # Bins of the calibration diagnostic (predicted V against realised normalised return).
+  calibration_bins: 10
+  seed: 0
+
+advantages:
+  # N of the N-step target (paper: N = H = 20, the chunk length).
+  n_step: 20
+
+relabel:
+  # Share of each task's eligible chunks labelled positive (paper: top 30%).
+  top_fraction: 0.3
+
+evolve:
+  # Share of every actor batch drawn from demonstrations in rounds >= 1 (paper: 3:1 = 0.75).
+  demo_share: 0.75

@@ -71,6 +71,41 @@ class CollectDemoParams(_Section):
     workers: int = Field(default=2, ge=1, le=64, description="Simulator worker processes.")
 
 
+class CollectRolloutsParams(_Section):
+    episodes_per_task: int = Field(default=16, ge=1, le=100_000,
+                                   description="New evolution episodes per task and round (paper: 96 in all).")
+    execute_steps: int = Field(default=8, ge=1, le=20, description="Actions of each chunk executed.")
+    seed: int = Field(default=0, description="Seed of the flow-sampling noise.")
+    workers: int = Field(default=2, ge=1, le=64)
+
+
+class CriticParams(_Section):
+    kind: Literal["distributional", "scalar"] = Field(
+        default="distributional", description="201-bin two-hot critic (paper) or scalar regression (Table 12).")
+    steps: int = Field(default=1500, ge=1, description="Updates of each fresh critic (paper: 8,000).")
+    batch_size: int = Field(default=64, ge=1)
+    lr: float = Field(default=3e-4, gt=0.0)
+    cross_fit_folds: int = Field(
+        default=0, ge=0, le=20, description="0: in-sample scoring (paper); K>=2: each episode scored by a "
+        "critic trained on the other K-1 folds of episodes.")
+    calibration_bins: int = Field(default=10, ge=2)
+    seed: int = 0
+
+
+class AdvantageParams(_Section):
+    n_step: int = Field(default=20, ge=1, description="N of eq. 16 (paper: N = H = 20).")
+
+
+class RelabelParams(_Section):
+    top_fraction: float = Field(default=0.3, gt=0.0, le=1.0,
+                                description="Share of eligible chunks per task labelled positive (paper: 0.3).")
+
+
+class EvolveActorParams(_Section):
+    demo_share: float = Field(default=0.75, gt=0.0, lt=1.0,
+                              description="Share of each batch drawn from demonstrations (paper: 3:1).")
+
+
 class ModelParams(_Section):
     preset: Literal["tiny", "paper"] = Field(
         default="tiny", description="tiny: CPU default; paper: Table 1 sizes (needs local weights).")
@@ -142,6 +177,11 @@ class Params(_Section):
     encode: EncodeParams = EncodeParams()
     actor: ActorParams = ActorParams()
     evaluate: EvaluateParams = EvaluateParams()
+    collect_rollouts: CollectRolloutsParams = CollectRolloutsParams()
+    critic: CriticParams = CriticParams()
+    advantages: AdvantageParams = AdvantageParams()
+    relabel: RelabelParams = RelabelParams()
+    evolve: EvolveActorParams = EvolveActorParams()
 
     @model_validator(mode="after")
     def _round_ids_follow_rounds(self) -> "Params":

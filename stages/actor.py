@@ -11,7 +11,7 @@ from pave_core.artifacts import ArtifactWriter, open_artifact
 from pave_core.episodes.manifest import write_parquet
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.config import actor_config_from_params
-from pave_core.train.actor import build_training_set, train_actor
+from pave_core.train.actor import TrainingPart, build_training_set, train_actor
 from stages.common import DATA_ROOT, StageError, existing_output, stage_params
 
 READS = ("model", "actor")
@@ -38,8 +38,8 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         use_vision=params.actor.use_vision)
     if config.encoder.model_dump() != features.meta["encoder"]:
         raise StageError(f"{features.path}: made with another encoder config than params.model gives")
-    data = build_training_set(load_features(features), config.horizon_fractions, config.chunk_size,
-                              expert_demonstrations)
+    data = build_training_set([TrainingPart(load_features(features), expert_demonstrations)],
+                              config.horizon_fractions, config.chunk_size)
     version = hashlib.sha256(f"{chash}:{features.hash}".encode()).hexdigest()[:12]
     hp = params.actor
     with ArtifactWriter(dest, kind="actor", stage="actor", round=round, config_hash=chash,

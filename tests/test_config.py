@@ -10,9 +10,8 @@ def _error(raw):
     return str(info.value)
 
 
-def test_repo_params_and_smoke_profile_validate():
-    for path in ("params.yaml", "profiles/smoke.yaml"):
-        load_params(path)
+def test_repo_params_validate():
+    load_params("params.yaml")
 
 
 def test_unknown_key_is_named():

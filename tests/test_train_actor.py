@@ -9,7 +9,7 @@ from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
 from pave_core.policy import load_policy
-from pave_core.train.actor import _chunks, build_training_set, train_actor
+from pave_core.train.actor import TrainingPart, _chunks, build_training_set, train_actor
 from tests.fakes import FakeEnv, FakeEnvSpec
 from tests.test_features import encoded  # noqa: F401  (fixture)
 
@@ -32,7 +32,8 @@ def trained(encoded, tmp_path_factory):  # noqa: F811
             (tmp / f.name).write_bytes(f.read_bytes())
     features = load_features(open_artifact(root / "features"))
     config = ActorConfig.tiny().model_copy(update={"local_offset": 2, "horizon_fractions": (0.5, 1.0)})
-    data = build_training_set(features, config.horizon_fractions, config.chunk_size, lambda row: "positive")
+    data = build_training_set([TrainingPart(features, lambda row: "positive")], config.horizon_fractions,
+                              config.chunk_size)
     (root / "actor").mkdir()
     log = train_actor(config, root / "features" / ENCODER_FILE, data, root / "actor", steps=3, batch_size=4,
                       lr=1e-3, weight_decay=0.0, warmup_steps=1, label_dropout=0.3, seed=0, log_every=1)
@@ -69,3 +70,21 @@ def test_policy_loads_no_offline_weights_and_acts_like_the_actor(trained):
     expected = full.act(torch.from_numpy(observation.agentview)[None], torch.from_numpy(observation.wrist)[None],
                         proprio, ids, mask, noise=noise)[0].numpy() * n.action_std + n.action_mean
     np.testing.assert_allclose(policy.act(observation, "lift the red cube"), np.clip(expected, -1, 1), atol=1e-5)
+
+
+def test_mixture_shares_and_target_rows_of_two_parts(trained):
+    _, single, _ = trained
+    features = load_features(open_artifact(trained[0].parent / "features"))
+    fractions = (0.5, 1.0)
+    mixed = build_training_set([TrainingPart(features, lambda row: "positive", 0.75),
+                                TrainingPart(features, lambda row: "negative", 0.25)], fractions, 20,
+                               normalizer=single.normalizer)
+    n = len(single.conditions)
+    assert len(mixed.conditions) == 2 * n and mixed.conditions[n:] == ["negative"] * n
+    assert mixed.sample_weight[:n].sum().item() == pytest.approx(0.75)
+    assert mixed.sample_weight[n:].sum().item() == pytest.approx(0.25)
+    # the second part's target rows point into its own copy of the targets
+    valid = single.mh_rows >= 0
+    assert torch.equal(mixed.mh_rows[n:][valid], single.mh_rows[valid] + len(features.targets))
+    torch.testing.assert_close(mixed.targets[mixed.mh_rows[n:][valid]], single.targets[single.mh_rows[valid]])
+    torch.testing.assert_close(mixed.chunks[n:], single.chunks)

@@ -80,29 +80,54 @@ def _target_rows(features: Features, fractions: Sequence[float]) -> tuple[np.nda
     return rows[:, 0], rows[:, 1:]
 
 
-def build_training_set(features: Features, fractions: Sequence[float], horizon: int,
-                       condition_of: Callable[[dict], str | None]) -> TrainingSet:
-    """Anchors of ``features`` whose ``condition_of(frame_row)`` is not None (None = not trained on)."""
-    frames = features.frames
-    chunks, mask = _chunks(frames, horizon)
-    local_row, mh_rows = _target_rows(features, fractions)
-    conditions = [condition_of(row) for row in frames.to_pylist()]
-    keep = np.array([c is not None for c in conditions])
-    if not keep.any():
+@dataclass(frozen=True)
+class TrainingPart:
+    """One source of anchors: a features artifact, which of its anchors train under which condition
+    (``condition_of(frame) -> 'positive' | 'negative' | 'null' | None``, None = not trained on), and
+    the share of every batch drawn from it (the 3:1 demo:evolution mixture of eq. 19)."""
+
+    features: Features
+    condition_of: Callable[[dict], str | None]
+    share: float = 1.0
+
+
+def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float], horizon: int,
+                       normalizer: Normalizer | None = None) -> TrainingSet:
+    """The anchors of all parts, normalised with ``normalizer`` (fitted on them if None)."""
+    pieces, target_offset = [], 0
+    for part in parts:
+        frames = part.features.frames
+        chunks, mask = _chunks(frames, horizon)
+        local_row, mh_rows = _target_rows(part.features, fractions)
+        conditions = [part.condition_of(row) for row in frames.to_pylist()]
+        keep = np.array([c is not None for c in conditions], dtype=bool)
+        if keep.any():
+            shift = lambda rows: np.where(rows >= 0, rows + target_offset, -1)  # noqa: E731
+            pieces.append({
+                "current": part.features.current[torch.from_numpy(frames["feature_row"].to_numpy()[keep])],
+                "chunks": chunks[keep], "mask": mask[keep],
+                "actions": np.asarray(frames["action"].to_pylist(), np.float32)[keep],
+                "proprio": np.asarray(frames["proprio"].to_pylist(), np.float32)[keep],
+                "local_row": shift(local_row[keep]), "mh_rows": shift(mh_rows[keep]),
+                "instructions": [i for i, k in zip(frames["instruction"].to_pylist(), keep) if k],
+                "conditions": [c for c in conditions if c is not None],
+                "weight": np.full(int(keep.sum()), part.share / keep.sum())})
+        target_offset += len(part.features.targets)
+    if not pieces:
         raise ValueError("no anchor to train on (no successful demonstration?)")
-    proprio = np.asarray(frames["proprio"].to_pylist(), np.float32)
-    actions = np.asarray(frames["action"].to_pylist(), np.float32)
-    normalizer = Normalizer.fit(actions[keep], proprio[keep])
-    chunks = (chunks - normalizer.action_mean) / normalizer.action_std * mask[..., None]
-    rows = torch.from_numpy(frames["feature_row"].to_numpy()[keep])
+    cat = lambda key: np.concatenate([p[key] for p in pieces])  # noqa: E731
+    normalizer = normalizer or Normalizer.fit(cat("actions"), cat("proprio"))
+    mask = cat("mask")
+    chunks = (cat("chunks") - normalizer.action_mean) / normalizer.action_std * mask[..., None]
     return TrainingSet(
-        current=features.current[rows], targets=features.targets,
-        chunks=torch.from_numpy(chunks[keep].astype(np.float32)), chunk_mask=torch.from_numpy(mask[keep]),
-        proprio=torch.from_numpy(((proprio - normalizer.proprio_mean) / normalizer.proprio_std)[keep]),
-        local_row=torch.from_numpy(local_row[keep]), mh_rows=torch.from_numpy(mh_rows[keep]),
-        instructions=[i for i, k in zip(frames["instruction"].to_pylist(), keep) if k],
-        conditions=[c for c in conditions if c is not None],
-        sample_weight=torch.ones(int(keep.sum())), normalizer=normalizer)
+        current=torch.cat([p["current"] for p in pieces]),
+        targets=torch.cat([part.features.targets for part in parts]),
+        chunks=torch.from_numpy(chunks.astype(np.float32)), chunk_mask=torch.from_numpy(mask),
+        proprio=torch.from_numpy((cat("proprio") - normalizer.proprio_mean) / normalizer.proprio_std),
+        local_row=torch.from_numpy(cat("local_row")), mh_rows=torch.from_numpy(cat("mh_rows")),
+        instructions=[i for p in pieces for i in p["instructions"]],
+        conditions=[c for p in pieces for c in p["conditions"]],
+        sample_weight=torch.from_numpy(cat("weight")), normalizer=normalizer)
 
 
 def make_tokenizer(config: ActorConfig):
