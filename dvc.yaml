@@ -1,8 +1,10 @@
 # The PAVE loop as DVC stages. Each stage is one `pave-stage` command; its deps name the code it
 # runs (every pave_core/stages module it imports; checked by tests/test_dvc_pipeline.py) and its
 # params the params.yaml sections it reads, which are exactly what its config hash covers.
-# Per-round stages (collect@r -> encode@r -> critic@r -> advantages@r -> relabel@r -> actor@r ->
-# evaluate@r) will iterate `foreach: ${round_ids}` and name `data/r${item.prev}/...` as deps.
+# Rounds: the per-round stages collect@r -> encode@r -> pool@r -> critic@r -> advantages@r ->
+# relabel@r -> actor@r -> evaluate@r iterate `foreach: ${round_ids}` (one entry per round, expanded
+# from `rounds` by hydra_plugins/pave_rounds) and name round r-1 through `${item.prev}`, so raising
+# `rounds` adds stages without touching earlier rounds. No per-round stage reads `rounds` itself.
 stages:
   collect_demo:
     cmd: pave-stage collect --round 0
@@ -61,11 +63,28 @@ stages:
     outs:
       - data/r0/actor
 
+  pool_base:
+    cmd: pave-stage pool --round 0
+    deps:
+      - stages/pool.py
+      - stages/common.py
+      - pave_core/pool.py
+      - pave_core/features.py
+      - pave_core/targets.py
+      - pave_core/models
+      - pave_core/sim/tasks.py
+      - pave_core/artifacts.py
+      - pave_core/config.py
+      - pave_core/episodes
+    outs:
+      - data/r0/pool
+
   evaluate_base:
     cmd: pave-stage evaluate --round 0
     deps:
       - data/r0/actor
       - stages/evaluate.py
+      - stages/collect.py
       - stages/common.py
       - pave_core/evaluation.py
       - pave_core/policy.py
@@ -84,3 +103,224 @@ stages:
     metrics:
       - data/r0/metrics.json:
           cache: false
+    plots:
+      - data/r0/success.json:
+          cache: false
+          x: round
+          y: mean
+
+  collect:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage collect --round ${key}
+      deps:
+        - data/r${item.prev}/actor
+        - stages/rollouts.py
+        - stages/collect.py
+        - stages/common.py
+        - pave_core/collect.py
+        - pave_core/policy.py
+        - pave_core/normalizer.py
+        - pave_core/models
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+        - pave_core/sim
+      params:
+        - sim
+        - collect_rollouts
+      outs:
+        - data/r${key}/rollouts
+
+  encode:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage encode --round ${key}
+      deps:
+        - data/r${key}/rollouts
+        - data/r0/features
+        - stages/encode.py
+        - stages/common.py
+        - pave_core/features.py
+        - pave_core/targets.py
+        - pave_core/models
+        - pave_core/sim/tasks.py
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+      params:
+        - model
+        - targets
+        - encode
+      outs:
+        - data/r${key}/features
+
+  pool:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage pool --round ${key}
+      deps:
+        - data/r${item.prev}/pool
+        - data/r${key}/features
+        - stages/pool.py
+        - stages/common.py
+        - pave_core/pool.py
+        - pave_core/features.py
+        - pave_core/targets.py
+        - pave_core/models
+        - pave_core/sim/tasks.py
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+      outs:
+        - data/r${key}/pool
+
+  critic:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage critic --round ${key}
+      deps:
+        - data/r${key}/pool
+        - data/r0/actor
+        - stages/critic.py
+        - stages/common.py
+        - pave_core/train
+        - pave_core/normalizer.py
+        - pave_core/values.py
+        - pave_core/pool.py
+        - pave_core/features.py
+        - pave_core/targets.py
+        - pave_core/models
+        - pave_core/sim/tasks.py
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+      params:
+        - sim
+        - critic
+      outs:
+        - data/r${key}/critic
+
+  advantages:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage advantages --round ${key}
+      deps:
+        - data/r${key}/pool
+        - data/r${key}/critic
+        - stages/advantages.py
+        - stages/common.py
+        - pave_core/labels.py
+        - pave_core/values.py
+        - pave_core/train
+        - pave_core/normalizer.py
+        - pave_core/pool.py
+        - pave_core/features.py
+        - pave_core/targets.py
+        - pave_core/models
+        - pave_core/sim/tasks.py
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+      params:
+        - sim
+        - advantages
+      outs:
+        - data/r${key}/advantages
+
+  relabel:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage relabel --round ${key}
+      deps:
+        - data/r${key}/pool
+        - data/r${key}/advantages
+        - data/r0/features
+        - stages/relabel.py
+        - stages/common.py
+        - pave_core/labels.py
+        - pave_core/values.py
+        - pave_core/pool.py
+        - pave_core/features.py
+        - pave_core/targets.py
+        - pave_core/models
+        - pave_core/sim/tasks.py
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+      params:
+        - relabel
+      outs:
+        - data/r${key}/labels
+
+  actor:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage actor --round ${key}
+      deps:
+        - data/r0/features
+        - data/r0/actor
+        - data/r${key}/pool
+        - data/r${key}/labels
+        - stages/evolve.py
+        - stages/actor.py
+        - stages/common.py
+        - pave_core/train
+        - pave_core/labels.py
+        - pave_core/values.py
+        - pave_core/pool.py
+        - pave_core/normalizer.py
+        - pave_core/features.py
+        - pave_core/targets.py
+        - pave_core/models
+        - pave_core/sim/tasks.py
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+      params:
+        - model
+        - actor
+        - evolve
+      outs:
+        - data/r${key}/actor
+
+  evaluate:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage evaluate --round ${key}
+      deps:
+        - data/r${key}/actor
+        - data/r${item.prev}/success.json
+        - stages/evaluate.py
+        - stages/collect.py
+        - stages/common.py
+        - pave_core/evaluation.py
+        - pave_core/policy.py
+        - pave_core/normalizer.py
+        - pave_core/collect.py
+        - pave_core/models
+        - pave_core/sim
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+      params:
+        - sim
+        - evaluate
+      outs:
+        - data/r${key}/eval
+      metrics:
+        - data/r${key}/metrics.json:
+            cache: false
+      plots:
+        - data/r${key}/success.json:
+            cache: false
+            x: round
+            y: mean
+
+# Top-level plots read files inside artifacts (no output of their own): the last round's success
+# curve over rounds and its critic's calibration (predicted V against realised return, by bins).
+plots:
+  - data/r${rounds}/critic/calibration.json:
+      x: mean_value
+      y: mean_return
+      title: critic calibration (last round)

@@ -169,6 +169,11 @@ def lineage_record(artifact: Artifact) -> dict[str, str]:
     return {"path": artifact.path.as_posix(), "kind": artifact.kind, "hash": artifact.hash}
 
 
+def lineage_metadata(**artifacts: Artifact) -> dict[str, str]:
+    """Parquet key-value metadata naming the artifacts a sidecar was derived from."""
+    return {f"pave.{name}_hash": artifact.hash for name, artifact in artifacts.items()}
+
+
 class ArtifactWriter:
     """Context manager that stages an artifact in a temp dir and renames it into place on success.
 

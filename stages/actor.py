@@ -1,52 +1,66 @@
-"""actor: train the actor on cached features (round 0 = the base actor on demonstrations)."""
+"""actor (round 0): the base actor, trained on the successful expert demonstrations, all labelled
+positive (sec. 3.3), with the actor loss of eq. 12 on cached features (data/r0/actor)."""
 
 from __future__ import annotations
 
 import hashlib
 from pathlib import Path
+from typing import Sequence
 
 import pyarrow as pa
 
-from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.artifacts import Artifact, ArtifactWriter, open_artifact
+from pave_core.config import Params
 from pave_core.episodes.manifest import write_parquet
 from pave_core.features import ENCODER_FILE, load_features
-from pave_core.models.config import actor_config_from_params
+from pave_core.models.config import ActorConfig, actor_config_from_params
+from pave_core.normalizer import Normalizer
 from pave_core.train.actor import TrainingPart, build_training_set, train_actor
-from stages.common import DATA_ROOT, StageError, existing_output, stage_params
+from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
 
 READS = ("model", "actor")
 TRAIN_LOG_FILE = "train_log.parquet"
 
 
 def expert_demonstrations(frame: dict) -> str | None:
-    """Round 0 trains on successful expert demonstrations, all labelled positive (sec. 3.3)."""
     return "positive" if frame["action_source"] == "expert" and frame["outcome"] == "success" else None
 
 
-def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
-    if round != 0:
-        raise StageError(f"actor --round {round}: only the base actor (round 0) exists in this version")
-    params, chash = stage_params(params_file, READS)
-    dest = data_root / f"r{round}" / "actor"
-    if existing_output(dest, chash) is not None:
-        return dest
-    features = open_artifact(data_root / f"r{round}" / "features", kind="features")
+def actor_config(params: Params, demos: Artifact) -> ActorConfig:
+    """The model of params.model/params.actor, with the target offsets the features were made with."""
     config = actor_config_from_params(
         params.model.preset, encoder_path=params.model.encoder_path, backbone_path=params.model.backbone_path,
-        local_offset=features.meta["local_offset"], fractions=tuple(features.meta["fractions"]),
+        local_offset=demos.meta["local_offset"], fractions=tuple(demos.meta["fractions"]),
         lambda_local=params.actor.lambda_local, lambda_mh=params.actor.lambda_mh,
         use_vision=params.actor.use_vision)
-    if config.encoder.model_dump() != features.meta["encoder"]:
-        raise StageError(f"{features.path}: made with another encoder config than params.model gives")
-    data = build_training_set([TrainingPart(load_features(features), expert_demonstrations)],
-                              config.horizon_fractions, config.chunk_size)
-    version = hashlib.sha256(f"{chash}:{features.hash}".encode()).hexdigest()[:12]
+    if config.encoder.model_dump() != demos.meta["encoder"]:
+        raise StageError(f"{demos.path}: made with another encoder config than params.model gives")
+    return config
+
+
+def train_into(dest: Path, round: int, params: Params, config_hash: str, config: ActorConfig,
+               parts: Sequence[TrainingPart], inputs: Sequence[Artifact], normalizer: Normalizer | None = None,
+               init_from: Artifact | None = None) -> Path:
+    """Train on ``parts`` and publish the actor artifact (weights, tokenizer, normaliser, log)."""
+    demos = inputs[0]
+    data = build_training_set(parts, config.horizon_fractions, config.chunk_size, normalizer)
+    version = hashlib.sha256(":".join([config_hash] + [a.hash for a in inputs]).encode()).hexdigest()[:12]
     hp = params.actor
-    with ArtifactWriter(dest, kind="actor", stage="actor", round=round, config_hash=chash,
-                        inputs=[features], policy_version=f"actor-r{round}-{version}") as tmp:
-        log = train_actor(config, features.file(ENCODER_FILE), data, tmp, steps=hp.steps,
-                          batch_size=hp.batch_size, lr=hp.lr, weight_decay=hp.weight_decay,
-                          warmup_steps=hp.warmup_steps, label_dropout=hp.label_dropout, seed=hp.seed,
-                          log_every=hp.log_every)
+    with ArtifactWriter(dest, kind="actor", stage="actor", round=round, config_hash=config_hash,
+                        inputs=inputs, policy_version=f"actor-r{round}-{version}") as tmp:
+        log = train_actor(config, demos.file(ENCODER_FILE), data, tmp, steps=hp.steps, batch_size=hp.batch_size,
+                          lr=hp.lr, weight_decay=hp.weight_decay, warmup_steps=hp.warmup_steps,
+                          label_dropout=hp.label_dropout, seed=hp.seed, log_every=hp.log_every,
+                          init_from=init_from.path if init_from is not None else None)
         write_parquet(pa.Table.from_pylist(log), tmp / TRAIN_LOG_FILE)
     return dest
+
+
+def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+    params, chash = stage_params(params_file, READS)
+    dest = artifact_dir("actor", 0, data_root)
+    if existing_output(dest, chash) is not None:
+        return dest
+    demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")
+    return train_into(dest, 0, params, chash, actor_config(params, demos),
+                      [TrainingPart(load_features(demos), expert_demonstrations)], [demos])

@@ -19,10 +19,15 @@ ROUND = typer.Option(0, "--round", min=0, help="round: 0 = demonstrations / base
 @app.command()
 @one_line_errors
 def collect(round: int = ROUND, params: Path = PARAMS) -> None:
-    """Collect episodes: scripted demonstrations for round 0."""
-    from stages import collect as stage
+    """Collect episodes: scripted demos (round 0) or rollouts of the previous round's actor."""
+    if round == 0:
+        from stages import collect as demos
 
-    typer.echo(stage.run(round, params))
+        typer.echo(demos.run(params))
+    else:
+        from stages import rollouts
+
+        typer.echo(rollouts.run(round, params))
 
 
 @app.command()
@@ -37,10 +42,15 @@ def encode(round: int = ROUND, params: Path = PARAMS) -> None:
 @app.command()
 @one_line_errors
 def actor(round: int = ROUND, params: Path = PARAMS) -> None:
-    """Train the actor on cached features (round 0: the base actor on demonstrations)."""
-    from stages import actor as stage
+    """Train an actor: round 0 the base actor on demos; round r from the base on demos + labelled pool."""
+    if round == 0:
+        from stages import actor as base
 
-    typer.echo(stage.run(round, params))
+        typer.echo(base.run(params))
+    else:
+        from stages import evolve
+
+        typer.echo(evolve.run(round, params))
 
 
 @app.command()
@@ -48,6 +58,42 @@ def actor(round: int = ROUND, params: Path = PARAMS) -> None:
 def evaluate(round: int = ROUND, params: Path = PARAMS) -> None:
     """Roll the round's actor out on the held-out split; writes data/r<R>/metrics.json."""
     from stages import evaluate as stage
+
+    typer.echo(stage.run(round, params))
+
+
+@app.command()
+@one_line_errors
+def pool(round: int = ROUND, params: Path = PARAMS) -> None:
+    """The cumulative pool D_<=r: the previous pool plus this round's rollout features."""
+    from stages import pool as stage
+
+    typer.echo(stage.run(round, params))
+
+
+@app.command()
+@one_line_errors
+def critic(round: int = ROUND, params: Path = PARAMS) -> None:
+    """A fresh value critic on the pool; its values V(s_t) and calibration."""
+    from stages import critic as stage
+
+    typer.echo(stage.run(round, params))
+
+
+@app.command()
+@one_line_errors
+def advantages(round: int = ROUND, params: Path = PARAMS) -> None:
+    """N-step advantages of every pooled step (advantages.parquet)."""
+    from stages import advantages as stage
+
+    typer.echo(stage.run(round, params))
+
+
+@app.command()
+@one_line_errors
+def relabel(round: int = ROUND, params: Path = PARAMS) -> None:
+    """Positive/negative/null advantage labels of the pool and the demos (labels.parquet)."""
+    from stages import relabel as stage
 
     typer.echo(stage.run(round, params))
 

@@ -23,6 +23,14 @@ class StageError(RuntimeError):
     """A stage cannot run as asked (the message says why)."""
 
 
+def artifact_dir(kind: str, round: int, data_root: Path = DATA_ROOT) -> Path:
+    """The data layout: data/demo holds the demonstrations, data/r<R>/<kind> everything else
+    (rollouts, features, actor, pool, critic, advantages, labels, eval)."""
+    if kind == "rollouts" and round == 0:
+        return data_root / "demo"
+    return data_root / f"r{round}" / kind
+
+
 def one_line_errors(command: Callable) -> Callable:
     @functools.wraps(command)
     def wrapper(*args, **kwargs):

@@ -1,4 +1,7 @@
-"""encode: frozen features and paired targets of a collection's episodes (data/r<R>/features)."""
+"""encode: frozen features and paired targets of a collection's episodes (data/r<R>/features).
+
+Round 0 builds the frozen encoder (local weights, or a seeded random init) and encodes the demos;
+round r >= 1 encodes only that round's new rollouts with the very same encoder weights."""
 
 from __future__ import annotations
 
@@ -8,31 +11,38 @@ import torch
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
 from pave_core.episodes.manifest import read_manifest
-from pave_core.features import build_encoder, encode_collection
-from pave_core.models.config import actor_config_from_params
-from stages.common import DATA_ROOT, StageError, existing_output, stage_params
+from pave_core.features import ENCODER_FILE, build_encoder, encode_collection, load_encoder
+from pave_core.models.config import EncoderConfig, actor_config_from_params
+from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
 
 READS = ("model", "targets", "encode")
 
 
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
-    if round != 0:
-        raise StageError(f"encode --round {round}: only round 0 (demonstrations) exists in this version")
     params, chash = stage_params(params_file, READS)
-    dest = data_root / f"r{round}" / "features"
+    dest = artifact_dir("features", round, data_root)
     if existing_output(dest, chash) is not None:
         return dest
     torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
-    collection = open_artifact(data_root / "demo", kind="collection")
-    rows = list(read_manifest(collection, "demo").iter_rows(named=True))
-    config = actor_config_from_params(params.model.preset, encoder_path=params.model.encoder_path,
-                                      local_offset=params.targets.local_offset,
-                                      fractions=tuple(params.targets.fractions))
-    encoder = build_encoder(config.encoder, params.model.init_seed)
+    collection = open_artifact(artifact_dir("rollouts", round, data_root), kind="collection")
+    rows = list(read_manifest(collection, "demo" if round == 0 else "evolution").iter_rows(named=True))
+    inputs = [collection]
+    if round == 0:
+        config = actor_config_from_params(params.model.preset, encoder_path=params.model.encoder_path,
+                                          local_offset=params.targets.local_offset,
+                                          fractions=tuple(params.targets.fractions))
+        encoder_cfg = config.encoder
+        encoder = build_encoder(encoder_cfg, params.model.init_seed)
+    else:
+        base = open_artifact(artifact_dir("features", 0, data_root), kind="features")
+        if base.config_hash != chash:
+            raise StageError(f"{base.path}: encoded with other model/targets params; rerun the pipeline")
+        encoder_cfg = EncoderConfig.model_validate(base.meta["encoder"])
+        encoder = load_encoder(encoder_cfg, base.file(ENCODER_FILE))
+        inputs.append(base)
     with ArtifactWriter(dest, kind="features", stage="encode", round=round, config_hash=chash,
-                        inputs=[collection], policy_version=collection.meta["policy_version"],
-                        extra={"encoder": config.encoder.model_dump(),
-                               "local_offset": params.targets.local_offset,
+                        inputs=inputs, policy_version=collection.meta["policy_version"],
+                        extra={"encoder": encoder_cfg.model_dump(), "local_offset": params.targets.local_offset,
                                "fractions": params.targets.fractions}) as tmp:
         counts = encode_collection(collection, rows, encoder, tmp, local_offset=params.targets.local_offset,
                                    fractions=params.targets.fractions, batch_size=params.encode.batch_size)

@@ -13,18 +13,40 @@ from pave_core.config import ConfigError, compose_params_yaml, parse_params
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
-STAGE_MODULES = {"collect_demo": "stages.collect", "encode_demo": "stages.encode",
-                 "base_actor": "stages.actor", "evaluate_base": "stages.evaluate"}
+# dvc.yaml stage -> (stage module, the attribute naming the params sections its run() hashes)
+STAGES = {
+    "collect_demo": ("stages.collect", "READS"), "encode_demo": ("stages.encode", "READS"),
+    "base_actor": ("stages.actor", "READS"), "pool_base": ("stages.pool", "READS"),
+    "evaluate_base": ("stages.evaluate", "READS"), "collect": ("stages.rollouts", "READS"),
+    "encode": ("stages.encode", "READS"), "pool": ("stages.pool", "READS"),
+    "critic": ("stages.critic", "READS"), "advantages": ("stages.advantages", "READS"),
+    "relabel": ("stages.relabel", "READS"), "actor": ("stages.evolve", "READS"),
+    "evaluate": ("stages.evaluate", "READS"),
+}
+STAGE_MODULES = {name: module for name, (module, _) in STAGES.items()}
+
+
+def _definition(stage):
+    definition = DVC_YAML["stages"][stage]
+    return definition.get("do", definition)
 
 
 def test_every_stage_is_known_here():
-    assert set(DVC_YAML["stages"]) == set(STAGE_MODULES)
+    assert set(DVC_YAML["stages"]) == set(STAGES)
 
 
-@pytest.mark.parametrize("stage", sorted(STAGE_MODULES))
+def test_only_the_rounds_schedule_drives_the_round_stages():
+    for stage, definition in DVC_YAML["stages"].items():
+        assert "rounds" not in definition.get("do", definition).get("params", []), stage
+        if "foreach" in definition:
+            assert definition["foreach"] == "${round_ids}", stage
+
+
+@pytest.mark.parametrize("stage", sorted(STAGES))
 def test_stage_params_are_exactly_what_its_config_hash_reads(stage):
-    module = importlib.import_module(STAGE_MODULES[stage])
-    assert sorted(DVC_YAML["stages"][stage]["params"]) == sorted(module.READS)
+    module, attribute = STAGES[stage]
+    reads = getattr(importlib.import_module(module), attribute)
+    assert sorted(_definition(stage).get("params", [])) == sorted(reads)
 
 
 IMPORTED_PROJECT_FILES = """
@@ -40,7 +62,7 @@ for name, module in sorted(sys.modules.items()):
 def test_stage_deps_name_every_project_file_it_imports(stage):
     """Project code is imported at module level (robosuite and mujoco, the slow imports, are the
     only lazy ones, inside pave_core/sim), so importing the stage module finds all of it."""
-    deps = DVC_YAML["stages"][stage]["deps"]
+    deps = _definition(stage)["deps"]
     for dep in deps:
         assert dep.startswith("data/") or (ROOT / dep).exists(), dep
     out = subprocess.run([sys.executable, "-c", IMPORTED_PROJECT_FILES, STAGE_MODULES[stage]],

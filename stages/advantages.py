@@ -1,0 +1,41 @@
+"""advantages: chunk-aligned N-step advantages of every pooled step, scored by this round's critic
+(data/r<R>/advantages/advantages.parquet; conventions in pave_core/labels.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
+from pave_core.episodes.manifest import write_parquet
+from pave_core.labels import ADVANTAGES_FILE, advantage_table
+from pave_core.pool import pool_anchors, pool_members
+from pave_core.train.critic import VALUES_FILE
+from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+
+READS = ("sim", "advantages")
+
+
+def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+    params, chash = stage_params(params_file, READS)
+    dest = artifact_dir("advantages", round, data_root)
+    if existing_output(dest, chash) is not None:
+        return dest
+    pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
+    critic = open_artifact(artifact_dir("critic", round, data_root), kind="critic")
+    if critic.meta["inputs"][0]["hash"] != pool.hash:
+        raise StageError(f"{critic.path}: scored another pool than {pool.path}")
+    frames, _ = pool_anchors(pool_members(pool))
+    values = pq.read_table(critic.file(VALUES_FILE))
+    if values["episode_id"].to_pylist() != frames["episode_id"].to_pylist() or \
+            values["t"].to_pylist() != frames["t"].to_pylist():
+        raise StageError(f"{critic.path}/{VALUES_FILE}: rows do not match the pool's anchors")
+    chunk = params.advantages.n_step  # eligibility needs the whole H = N chunk (sec. 3.2)
+    horizon = {task: params.sim.task_horizon(task) for task in set(frames["task"].to_pylist())}
+    table = advantage_table(frames, values["value"].to_numpy(), horizon, params.advantages.n_step, chunk)
+    with ArtifactWriter(dest, kind="advantages", stage="advantages", round=round, config_hash=chash,
+                        inputs=[pool, critic]) as tmp:
+        write_parquet(table, tmp / ADVANTAGES_FILE,
+                      {**lineage_metadata(pool=pool, critic=critic), "pave.config_hash": chash})
+    return dest

@@ -1,0 +1,56 @@
+"""critic: a fresh value critic on all states of the pool D_<=r, its predictions V(s_t) for every
+pooled anchor, and calibration diagnostics (data/r<R>/critic)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+from safetensors.torch import save_file
+
+from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.episodes.manifest import write_parquet
+from pave_core.models.actor import load_actor
+from pave_core.models.critic import CriticConfig
+from pave_core.models.tokenizer import load_tokenizer
+from pave_core.pool import pool_anchors, pool_members
+from pave_core.train.critic import (CALIBRATION_FILE, VALUES_FILE, calibration_table, frozen_state_tokens,
+                                    score_pool, value_targets)
+from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
+
+READS = ("sim", "critic")
+
+
+def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+    params, chash = stage_params(params_file, READS)
+    dest = artifact_dir("critic", round, data_root)
+    if existing_output(dest, chash) is not None:
+        return dest
+    pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
+    base = open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
+    base.verify()
+    frames, current = pool_anchors(pool_members(pool))
+    actor = load_actor(base.path)
+    states = frozen_state_tokens(actor, load_tokenizer(base.path), current, frames["instruction"].to_pylist())
+    horizon = {task: params.sim.task_horizon(task) for task in set(frames["task"].to_pylist())}
+    y = value_targets(frames["episode_id"].to_pylist(), frames["t"].to_numpy(), frames["length"].to_numpy(),
+                      np.array([o == "success" for o in frames["outcome"].to_pylist()]),
+                      np.array([horizon[t] for t in frames["task"].to_pylist()]))
+    hp = params.critic
+    cfg = CriticConfig(kind=hp.kind)
+    values, fold, critics, log = score_pool(
+        cfg, states, np.asarray(frames["proprio"].to_pylist(), np.float32), y, frames["episode_id"].to_pylist(),
+        folds=hp.cross_fit_folds, steps=hp.steps, batch_size=hp.batch_size, lr=hp.lr, seed=hp.seed)
+    with ArtifactWriter(dest, kind="critic", stage="critic", round=round, config_hash=chash,
+                        inputs=[pool, base], extra={"trainable_parameters": critics[0].trainable_parameter_count(),
+                                                    "critic": cfg.model_dump()}) as tmp:
+        write_parquet(pa.table({"episode_id": frames["episode_id"], "t": frames["t"],
+                                "value": pa.array(values, pa.float64()), "target": pa.array(y, pa.float64()),
+                                "fold": pa.array(fold, pa.int32())}), tmp / VALUES_FILE)
+        (tmp / CALIBRATION_FILE).write_text(json.dumps(calibration_table(values, y, hp.calibration_bins), indent=2) + "\n")
+        write_parquet(pa.Table.from_pylist(log), tmp / "train_log.parquet")
+        for k, critic in enumerate(critics):
+            save_file({n: p.contiguous() for n, p in critic.state_dict().items()}, tmp / f"critic_{k}.safetensors")
+    return dest

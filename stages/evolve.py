@@ -1,0 +1,47 @@
+"""actor (round r >= 1): re-initialised from the base actor every round and trained on the
+demonstrations plus the labelled pool D_<=r, sampled demo_share : 1 - demo_share (paper 3:1,
+eq. 19), each labelled condition dropped to null with probability label_dropout (data/r<r>/actor)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from pave_core.artifacts import open_artifact
+from pave_core.features import load_features
+from pave_core.labels import LABELS_FILE
+from pave_core.normalizer import NORMALIZER_FILE, Normalizer
+from pave_core.pool import pool_members
+from pave_core.train.actor import TrainingPart
+from stages.actor import actor_config, train_into
+from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+
+READS = ("model", "actor", "evolve")
+
+
+def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+    params, chash = stage_params(params_file, READS)
+    dest = artifact_dir("actor", round, data_root)
+    if existing_output(dest, chash) is not None:
+        return dest
+    demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")
+    base = open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
+    labels_artifact = open_artifact(artifact_dir("labels", round, data_root), kind="labels")
+    pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
+    if labels_artifact.meta["inputs"][0]["hash"] != pool.hash:
+        raise StageError(f"{labels_artifact.path}: labels of another pool than {pool.path}")
+    labels = pq.read_table(labels_artifact.file(LABELS_FILE))
+    label_of = {(e, t): c for e, t, c in zip(labels["episode_id"].to_pylist(), labels["t"].to_pylist(),
+                                             labels["label"].to_pylist())}
+
+    def condition(frame: dict) -> str | None:  # unlabelled (ineligible) chunks are not trained on
+        return label_of.get((frame["episode_id"], frame["t"]))
+
+    share = params.evolve.demo_share
+    members = pool_members(pool)
+    parts = [TrainingPart(load_features(demos), condition, share)]
+    parts += [TrainingPart(load_features(m), condition, (1 - share) / len(members)) for m in members]
+    return train_into(dest, round, params, chash, actor_config(params, demos), parts,
+                      [demos, base, labels_artifact, pool], Normalizer.load(base.file(NORMALIZER_FILE)),
+                      init_from=base)

@@ -1,0 +1,33 @@
+"""collect (round r >= 1): rollouts of round r-1's actor, positive condition, on fresh initial
+states of the evolution split, into data/r<r>/rollouts (episodes/*.mcap + manifest.parquet)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pave_core.artifacts import open_artifact
+from pave_core.collect import EpisodeJob, collect_to_artifact
+from pave_core.episodes.splits import init_state_ids
+from pave_core.policy import PolicySpec
+from stages.collect import settings_for
+from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
+
+READS = ("sim", "collect_rollouts")
+
+
+def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+    params, chash = stage_params(params_file, READS)
+    dest = artifact_dir("rollouts", round, data_root)
+    if existing_output(dest, chash) is not None:
+        return dest
+    rollouts, sim = params.collect_rollouts, params.sim
+    actor = open_artifact(artifact_dir("actor", round - 1, data_root), kind="actor")
+    actor.verify()  # workers load the checkpoint by path: check every byte first
+    # round r takes the r-th block of evolution initial states, so rounds never repeat a state
+    offset = (round - 1) * rollouts.episodes_per_task
+    jobs = [EpisodeJob(task, state, "evolution", round)
+            for task in sim.tasks for state in init_state_ids("evolution", rollouts.episodes_per_task, offset)]
+    spec = PolicySpec(actor_dir=str(actor.path), policy_version=actor.meta["policy_version"],
+                      execute_steps=rollouts.execute_steps, condition="positive", seed=rollouts.seed)
+    return collect_to_artifact(dest, jobs, spec, settings_for(sim, chash), workers=rollouts.workers,
+                               stage="collect", round=round, inputs=[actor])
