@@ -58,9 +58,12 @@ def test_existing_output_from_other_params_is_refused(workspace):
     assert _snapshot(workspace / "data") == before
 
 
-def test_evolution_collect_without_actor_is_refused(workspace):
+def test_round_stages_without_their_inputs_are_refused(workspace):
     code, output = _run("collect", "--round", "1")
-    assert code == 2 and "--round 1" in _error_line(output)
+    assert code == 2 and "data/r0/actor: input artifact does not exist" in _error_line(output)
+    for stage in ("critic", "advantages", "relabel"):
+        code, output = _run(stage, "--round", "2")
+        assert code == 2 and "data/r2/" in _error_line(output) and "does not exist" in output
 
 
 def test_show_prints_lineage_and_parquet_summary(workspace):
