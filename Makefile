@@ -15,7 +15,7 @@ export DVC_NO_ANALYTICS := 1
 export HF_HUB_OFFLINE := 1
 export PATH := $(abspath $(VENV))/bin:$(PATH)
 
-.PHONY: install run test smoke bench clean-smoke
+.PHONY: install run test smoke lift bench
 
 $(INSTALLED): pyproject.toml
 	scripts/system-deps.sh
@@ -36,7 +36,11 @@ test: install
 
 # The whole pipeline on the smoke profile, in its own DVC workspace data/smoke (minutes).
 smoke: install
-	scripts/smoke.sh data/smoke
+	scripts/workspace.sh smoke data/smoke
+
+# Demos, base actor and 3 evolution rounds on Lift only (conf/profile/lift.yaml), in data/lift.
+lift: install
+	scripts/workspace.sh lift data/lift
 
 bench: install
 	$(PY) benchmarks/bench_collect.py --out benchmarks/results/collect.json

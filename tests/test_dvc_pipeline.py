@@ -90,12 +90,12 @@ def test_round_schedule_follows_rounds():
 def test_smoke_dvc_repro_collects_then_runs_nothing_the_second_time(tmp_path):
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MUJOCO_GL": "egl"}
     work = tmp_path / "smoke"
-    first = subprocess.run([str(ROOT / "scripts/smoke.sh"), str(work)], cwd=ROOT, env=env,
+    first = subprocess.run([str(ROOT / "scripts/workspace.sh"), "smoke", str(work)], cwd=ROOT, env=env,
                            capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stdout + first.stderr
     assert "Running stage 'collect_demo'" in first.stdout
     manifest = (work / "data/demo/manifest.parquet").read_bytes()
-    second = subprocess.run([str(ROOT / "scripts/smoke.sh"), str(work)], cwd=ROOT, env=env,
+    second = subprocess.run([str(ROOT / "scripts/workspace.sh"), "smoke", str(work)], cwd=ROOT, env=env,
                             capture_output=True, text=True, timeout=600)
     assert second.returncode == 0, second.stdout + second.stderr
     assert "Running stage" not in second.stdout and "didn't change, skipping" in second.stdout
