@@ -15,5 +15,7 @@ find "$work/pave_core" "$work/stages" -name __pycache__ -prune -exec rm -rf {} +
 cp "$root/dvc.yaml" "$work/dvc.yaml"
 (cd "$root" && pave-stage params --profile "$profile" --out "$work/params.yaml" "$@")
 cd "$work"
+# run the copied code, so what DVC hashed is what runs, even while the checkout is being edited
+export PYTHONPATH="$work${PYTHONPATH:+:$PYTHONPATH}"
 [ -d .dvc ] || { dvc init -q --no-scm && dvc config core.analytics false && dvc config core.check_update false; }
 dvc repro
