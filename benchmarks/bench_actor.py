@@ -1,0 +1,193 @@
+"""Benchmark the CPU-default actor: online latency, what the auxiliary branches cost online,
+training throughput with cached features versus encoding in the loop, and a linear probe of the
+frozen features. Writes JSON (default benchmarks/results/actor.json).
+
+- latency: ``load_policy(...).act`` at batch 1 (4 Euler steps, backbone once), p50/p95 over
+  ``--calls`` calls after warm-up, for an actor trained with lambda_local = lambda_MH = 0.5 and one
+  with both 0, calls interleaved so machine noise hits both alike; their ratio is the online cost
+  of the auxiliary branches (the predictors are never loaded, so it should be ~1.0).
+- parameters: online and offline-only counts (the paper's Table 5 columns).
+- training throughput: optimizer steps/s of eq. 12 at the default batch with cached features
+  (what the actor stage does) versus running the frozen encoder on the raw frames in every step
+  (E(o_t) and the 5 paired targets), same run.
+- probe: ridge regression of the object position from the frozen tokens of expert frames on the
+  dev split (train/test split by episode), R^2 on held-out episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import numpy as np
+import torch
+
+from pave_core.features import build_encoder
+from pave_core.models.actor import WorldActionActor, parameter_counts, save_actor
+from pave_core.models.config import ActorConfig
+from pave_core.models.tokenizer import tokenize_prompts
+from pave_core.normalizer import NORMALIZER_FILE, Normalizer
+from pave_core.policy import load_policy
+from pave_core.train.actor import make_tokenizer
+
+
+class _Observation:
+    def __init__(self, rng: np.random.Generator, size: int) -> None:
+        self.agentview = rng.integers(0, 256, (size, size, 3), dtype=np.uint8)
+        self.wrist = rng.integers(0, 256, (size, size, 3), dtype=np.uint8)
+        self.proprio = rng.normal(size=9).astype(np.float32)
+
+
+def _saved_actor(config: ActorConfig, directory: Path) -> Path:
+    torch.manual_seed(0)
+    actor = WorldActionActor(config, load_pretrained=False)
+    with torch.no_grad():  # an untrained DiT outputs zeros; give it weights like a trained one
+        for p in actor.action_expert.parameters():
+            p.add_(torch.randn_like(p) * 0.02)
+    save_actor(actor, directory)
+    make_tokenizer(config).save_pretrained(str(directory))
+    Normalizer(np.zeros(7), np.ones(7), np.zeros(9), np.ones(9)).save(directory / NORMALIZER_FILE)
+    return directory
+
+
+def latency(calls: int, warmup: int) -> dict:
+    config = ActorConfig.tiny()
+    with tempfile.TemporaryDirectory() as tmp:
+        full = load_policy(_saved_actor(config, Path(tmp) / "full"))
+        plain = load_policy(_saved_actor(config.model_copy(update={"lambda_local": 0.0, "lambda_mh": 0.0}),
+                                         Path(tmp) / "plain"))
+        with_aux_counts = parameter_counts(WorldActionActor(config, load_pretrained=False))
+    observation = _Observation(np.random.default_rng(0), config.encoder.crop_size)
+    times: dict[str, list[float]] = {"full": [], "plain": []}
+    for i in range(warmup + calls):
+        for name, policy in (("full", full), ("plain", plain)) if i % 2 == 0 else (("plain", plain), ("full", full)):
+            start = time.perf_counter()
+            policy.act(observation, "lift the red cube")
+            if i >= warmup:
+                times[name].append((time.perf_counter() - start) * 1000)
+
+    def summary(values: list[float]) -> dict:
+        ordered = sorted(values)
+        return {"p50_ms": round(statistics.median(ordered), 3),
+                "p95_ms": round(ordered[int(0.95 * (len(ordered) - 1))], 3)}
+
+    return {
+        "calls": calls, "threads": torch.get_num_threads(),
+        "actor_lambda_0.5": summary(times["full"]), "actor_lambda_0": summary(times["plain"]),
+        "p50_ratio_aux_over_plain": round(statistics.median(times["full"]) / statistics.median(times["plain"]), 4),
+        "online_parameters": {"lambda_0.5": full.online_parameters, "lambda_0": plain.online_parameters},
+        "offline_only_parameters": {"lambda_0.5": full.offline_only_parameters,
+                                    "lambda_0": plain.offline_only_parameters},
+        "parameter_breakdown": with_aux_counts,
+    }
+
+
+def training_throughput(steps: int, batch_size: int) -> dict:
+    config = ActorConfig.tiny()
+    torch.manual_seed(0)
+    actor = WorldActionActor(config, load_pretrained=False).train()
+    tokenizer = make_tokenizer(config)
+    optimizer = torch.optim.AdamW(actor.trainable_parameters(), lr=1e-4)
+    size, n_v, d_v, k = config.encoder.crop_size, config.encoder.num_visual_tokens, config.encoder.hidden_size, config.num_horizons
+    ids, mask = tokenize_prompts(tokenizer, ["lift the red cube"] * batch_size, ["positive"] * batch_size)
+    images = torch.randint(0, 256, (batch_size, size, size, 3), dtype=torch.uint8)
+
+    def batch(encode: bool) -> dict:
+        if encode:  # what training would pay without the encode stage's cache
+            views = (images, images)
+            current = actor.encoder.encode_current(*views)
+            local = actor.encoder.encode_pair(views, views)
+            mh = torch.stack([actor.encoder.encode_pair(views, views) for _ in range(k)], dim=1)
+        else:
+            current, local, mh = torch.randn(batch_size, n_v, d_v), torch.randn(batch_size, n_v, d_v), \
+                torch.randn(batch_size, k, n_v, d_v)
+        return {"current_tokens": current, "prompt_ids": ids, "prompt_mask": mask,
+                "actions": torch.randn(batch_size, 20, 7), "action_mask": torch.ones(batch_size, 20),
+                "proprio": torch.randn(batch_size, 9), "local_targets": local, "local_mask": torch.ones(batch_size),
+                "mh_targets": mh, "mh_mask": torch.ones(batch_size, k)}
+
+    rates = {}
+    for name, encode in (("cached_features", False), ("encoding_in_loop", True)):
+        for step in range(steps + 3):
+            if step == 3:
+                start = time.perf_counter()
+            loss = actor.forward_train(batch(encode))["loss"]
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+        rates[name] = round(steps / (time.perf_counter() - start), 3)
+    return {"batch_size": batch_size, "steps": steps, "steps_per_s": rates,
+            "speedup_cached_over_in_loop": round(rates["cached_features"] / rates["encoding_in_loop"], 3)}
+
+
+def linear_probe(episodes: int, seed: int = 0) -> dict:
+    from pave_core.episodes.splits import init_state_ids
+    from pave_core.sim.env import make_env
+    from pave_core.sim.experts import make_expert
+
+    config = ActorConfig.tiny()
+    encoder = build_encoder(config.encoder, init_seed=0)
+    features, targets, groups = [], [], []
+    env, expert = make_env("Lift", image_size=config.encoder.crop_size), make_expert("Lift")
+    for episode, state in enumerate(init_state_ids("dev", episodes)):
+        observation = env.reset(state)
+        expert.reset(observation)
+        frames = [observation]
+        for _ in range(env.horizon):
+            result = env.step(expert.act(observation))
+            observation = result.observation
+            frames.append(observation)
+            if result.success:
+                break
+        g = torch.from_numpy(np.stack([f.agentview for f in frames]))
+        w = torch.from_numpy(np.stack([f.wrist for f in frames]))
+        features.append(encoder.encode_current(g, w).flatten(1).numpy())
+        targets.append(np.stack([f.object_pos[:3] for f in frames]))
+        groups += [episode] * len(frames)
+    env.close()
+    x, y, groups = np.concatenate(features), np.concatenate(targets), np.array(groups)
+    test = groups >= int(0.75 * episodes)  # held-out episodes, never used to fit or choose
+    val = ~test & (groups >= int(0.6 * episodes))  # chooses the ridge strength
+    fit = ~test & ~val
+
+    def ridge_r2(train: np.ndarray, evaluate: np.ndarray, alpha: float) -> np.ndarray:
+        mean, std = x[train].mean(0), x[train].std(0) + 1e-6
+        a, y_mean = (x[train] - mean) / std, y[train].mean(0)
+        w = np.linalg.solve(a.T @ a + alpha * np.eye(a.shape[1]), a.T @ (y[train] - y_mean))
+        prediction = (x[evaluate] - mean) / std @ w + y_mean
+        return 1 - ((y[evaluate] - prediction) ** 2).sum(0) / ((y[evaluate] - y[evaluate].mean(0)) ** 2).sum(0)
+
+    alpha = max((1.0, 10.0, 100.0, 1000.0, 10000.0), key=lambda a: ridge_r2(fit, val, a).mean())
+    r2 = ridge_r2(~test, test, alpha)
+    best = {"alpha": alpha, "r2_xyz": [round(float(v), 4) for v in r2], "r2_mean": round(float(r2.mean()), 4)}
+    return {"task": "Lift", "split": "dev", "episodes": episodes, "frames": len(x),
+            "feature_dim": x.shape[1], "held_out_episodes": int(episodes - int(0.75 * episodes)), **best}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/actor.json"))
+    parser.add_argument("--calls", type=int, default=200)
+    parser.add_argument("--train-steps", type=int, default=30)
+    parser.add_argument("--probe-episodes", type=int, default=40)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    results = {"latency": latency(args.calls, warmup=20),
+               "training": training_throughput(args.train_steps, batch_size=32),
+               "probe": linear_probe(args.probe_episodes),
+               "loadavg": os.getloadavg()}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
