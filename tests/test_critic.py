@@ -1,0 +1,66 @@
+import numpy as np
+import pytest
+import torch
+
+from pave_core.models.critic import CriticConfig, ValueCritic
+from pave_core.train.critic import calibration_table, episode_folds, score_pool, train_critic, value_targets
+
+torch.set_num_threads(1)
+
+
+def test_value_targets_follow_eq_13():
+    # success of L = 3 and failure of L = 2, M = 10: y = G / 20
+    y = value_targets(["a", "a", "a", "b", "b"], np.array([0, 1, 2, 0, 1]), np.array([3, 3, 3, 2, 2]),
+                      np.array([True, True, True, False, False]), np.array([10] * 5))
+    np.testing.assert_allclose(y, [-2 / 20, -1 / 20, 0.0, -11 / 20, -10 / 20])
+
+
+def _toy_pool(n_episodes=12, length=10, seed=0):
+    """States whose first token says how far the episode is from its end, so V is learnable."""
+    rng = np.random.default_rng(seed)
+    ids, states, y = [], [], []
+    for e in range(n_episodes):
+        for t in range(length):
+            ids.append(f"e{e}")
+            token = np.zeros((2, 8), np.float32)
+            token[0, 0] = (length - t) / length
+            states.append(token + rng.normal(0, 0.01, token.shape))
+            y.append(-(length - 1 - t) / 20)
+    return ids, torch.tensor(np.stack(states)), np.array(y)
+
+
+@pytest.mark.parametrize("kind", ["distributional", "scalar"])
+def test_critic_learns_values_in_range(kind):
+    ids, states, y = _toy_pool()
+    proprio = np.zeros((len(y), 9), np.float32)
+    values, fold, critics, log = score_pool(CriticConfig(kind=kind, width=32, num_layers=1), states, proprio, y,
+                                            ids, folds=0, steps=300, batch_size=32, lr=3e-3, seed=0)
+    assert log[-1]["loss"] < log[0]["loss"]
+    assert np.all(values >= -1.0) and np.all(values <= 0.0) and np.all(fold == -1)
+    assert np.corrcoef(values, y)[0, 1] > 0.9
+
+
+def test_cross_fitting_scores_each_episode_with_a_critic_that_did_not_see_it():
+    ids, states, y = _toy_pool()
+    proprio = np.zeros((len(y), 9), np.float32)
+    values, fold, critics, _ = score_pool(CriticConfig(width=16, num_layers=1), states, proprio, y, ids,
+                                          folds=3, steps=20, batch_size=16, lr=1e-3, seed=0)
+    assert len(critics) == 3 and np.all(np.isfinite(values))
+    np.testing.assert_array_equal(fold, episode_folds(ids, 3))
+    for episode in set(ids):  # one fold per episode, and it is the fold left out when scoring it
+        assert len(set(fold[np.array(ids) == episode])) == 1
+
+
+def test_distributional_head_has_201_bins_and_expectation_in_range():
+    critic = ValueCritic(CriticConfig(), state_dim=16, proprio_dim=9)
+    logits = critic(torch.randn(3, 5, 16), torch.randn(3, 9))
+    assert logits.shape == (3, 201)
+    value = critic.value(logits)
+    assert torch.all(value <= 0) and torch.all(value >= -1)
+
+
+def test_calibration_bins():
+    rows = calibration_table(np.array([-0.95, -0.92, -0.05]), np.array([-1.0, -0.8, 0.0]), bins=10)
+    assert rows[0]["count"] == 2 and rows[0]["mean_value"] == pytest.approx(-0.935)
+    assert rows[0]["mean_return"] == pytest.approx(-0.9) and rows[9]["count"] == 1
+    assert rows[5]["mean_value"] is None
