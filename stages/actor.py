@@ -56,9 +56,10 @@ def train_into(dest: Path, round: int, params: Params, config_hash: str, config:
     return dest
 
 
-def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+    """Round 0 only (the CLI sends later rounds to another module)."""
     params, chash = stage_params(params_file, READS)
-    dest = artifact_dir("actor", 0, data_root)
+    dest = artifact_dir("actor", round, data_root)
     if existing_output(dest, chash) is not None:
         return dest
     demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import typer
@@ -16,86 +17,33 @@ PARAMS = typer.Option(Path("params.yaml"), "--params", help="params file to read
 ROUND = typer.Option(0, "--round", min=0, help="round: 0 = demonstrations / base actor")
 
 
-@app.command()
-@one_line_errors
-def collect(round: int = ROUND, params: Path = PARAMS) -> None:
-    """Collect episodes: scripted demos (round 0) or rollouts of the previous round's actor."""
-    if round == 0:
-        from stages import collect as demos
-
-        typer.echo(demos.run(params))
-    else:
-        from stages import rollouts
-
-        typer.echo(rollouts.run(round, params))
-
-
-@app.command()
-@one_line_errors
-def encode(round: int = ROUND, params: Path = PARAMS) -> None:
-    """Frozen features and paired transition targets of a collection (computed once per frame)."""
-    from stages import encode as stage
-
-    typer.echo(stage.run(round, params))
+# command -> (stage module of round 0, stage module of rounds >= 1, help); each module's
+# run(round, params_file) is what dvc.yaml calls through `pave-stage COMMAND --round R`.
+ROUND_STAGES = {
+    "collect": ("collect", "rollouts", "Collect episodes: scripted demos (round 0) or rollouts of the previous round's actor."),
+    "encode": ("encode", "encode", "Frozen features and paired transition targets of a collection (once per frame)."),
+    "pool": ("pool", "pool", "The cumulative pool D_<=r: the previous pool plus this round's rollout features."),
+    "critic": (None, "critic", "A fresh value critic on the pool; its values V(s_t) and calibration."),
+    "advantages": (None, "advantages", "N-step advantages of every pooled step (advantages.parquet)."),
+    "relabel": (None, "relabel", "Positive/negative/null labels of the pool and the demos (labels.parquet)."),
+    "actor": ("actor", "evolve", "Train an actor: round 0 the base on demos; round r from the base on demos + labelled pool."),
+    "evaluate": ("evaluate", "evaluate", "Roll the round's actor out on the held-out split; writes data/r<R>/metrics.json."),
+}
 
 
-@app.command()
-@one_line_errors
-def actor(round: int = ROUND, params: Path = PARAMS) -> None:
-    """Train an actor: round 0 the base actor on demos; round r from the base on demos + labelled pool."""
-    if round == 0:
-        from stages import actor as base
+def _round_command(name: str, base: str | None, later: str, doc: str) -> None:
+    def command(round: int = ROUND, params: Path = PARAMS) -> None:
+        module = base if round == 0 else later
+        if module is None:
+            raise StageError(f"{name} --round 0: there is no round-0 {name}; rounds start at 1")
+        typer.echo(importlib.import_module(f"stages.{module}").run(round, params))
 
-        typer.echo(base.run(params))
-    else:
-        from stages import evolve
-
-        typer.echo(evolve.run(round, params))
+    command.__doc__ = doc
+    app.command(name)(one_line_errors(command))
 
 
-@app.command()
-@one_line_errors
-def evaluate(round: int = ROUND, params: Path = PARAMS) -> None:
-    """Roll the round's actor out on the held-out split; writes data/r<R>/metrics.json."""
-    from stages import evaluate as stage
-
-    typer.echo(stage.run(round, params))
-
-
-@app.command()
-@one_line_errors
-def pool(round: int = ROUND, params: Path = PARAMS) -> None:
-    """The cumulative pool D_<=r: the previous pool plus this round's rollout features."""
-    from stages import pool as stage
-
-    typer.echo(stage.run(round, params))
-
-
-@app.command()
-@one_line_errors
-def critic(round: int = ROUND, params: Path = PARAMS) -> None:
-    """A fresh value critic on the pool; its values V(s_t) and calibration."""
-    from stages import critic as stage
-
-    typer.echo(stage.run(round, params))
-
-
-@app.command()
-@one_line_errors
-def advantages(round: int = ROUND, params: Path = PARAMS) -> None:
-    """N-step advantages of every pooled step (advantages.parquet)."""
-    from stages import advantages as stage
-
-    typer.echo(stage.run(round, params))
-
-
-@app.command()
-@one_line_errors
-def relabel(round: int = ROUND, params: Path = PARAMS) -> None:
-    """Positive/negative/null advantage labels of the pool and the demos (labels.parquet)."""
-    from stages import relabel as stage
-
-    typer.echo(stage.run(round, params))
+for _name, (_base, _later, _doc) in ROUND_STAGES.items():
+    _round_command(_name, _base, _later, _doc)
 
 
 @app.command("params")

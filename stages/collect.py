@@ -17,9 +17,10 @@ def settings_for(sim: SimParams, config_hash: str) -> CollectSettings:
                            horizons={task: sim.task_horizon(task) for task in sim.tasks})
 
 
-def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+    """Round 0 only (the CLI sends later rounds to another module)."""
     params, chash = stage_params(params_file, READS)
-    dest = artifact_dir("rollouts", 0, data_root)
+    dest = artifact_dir("rollouts", round, data_root)
     if existing_output(dest, chash) is not None:
         return dest
     sim = params.sim

@@ -7,26 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class FakeObservation:
-    agentview: np.ndarray
-    wrist: np.ndarray
-    eef_pos: np.ndarray
-    eef_quat: np.ndarray
-    gripper_qpos: np.ndarray
-    object_pos: np.ndarray
-
-    @property
-    def proprio(self) -> np.ndarray:
-        return np.concatenate([self.eef_pos, self.eef_quat, self.gripper_qpos]).astype(np.float32)
+from pave_core.sim.env import Observation, StepResult
 
 
-@dataclass(frozen=True)
-class FakeStep:
-    observation: FakeObservation
-    reward: float
-    success: bool
 
 
 class FakeEnv:
@@ -36,27 +19,27 @@ class FakeEnv:
     def __init__(self, spec: "FakeEnvSpec") -> None:
         self.spec = spec
 
-    def _observation(self) -> FakeObservation:
+    def _observation(self) -> Observation:
         rng = np.random.default_rng([self.state, self.t])
         size = self.spec.image_size
         pos = rng.normal(size=3)
         if self.state in self.spec.nan_ids and self.t == self.spec.nan_at:
             pos[0] = np.nan
-        return FakeObservation(
+        return Observation(
             agentview=rng.integers(0, 256, (size, size, 3), dtype=np.uint8),
             wrist=rng.integers(0, 256, (size, size, 3), dtype=np.uint8),
             eef_pos=pos, eef_quat=np.array([0.0, 0.0, 0.0, 1.0]), gripper_qpos=rng.normal(size=2),
             object_pos=rng.normal(size=3))
 
-    def reset(self, init_state_id: int) -> FakeObservation:
+    def reset(self, init_state_id: int) -> Observation:
         self.state, self.t = init_state_id, 0
         return self._observation()
 
-    def step(self, action: np.ndarray) -> FakeStep:
+    def step(self, action: np.ndarray) -> StepResult:
         time.sleep(self.spec.step_seconds)
         self.t += 1
         success = self.state not in self.spec.never and self.t >= 3 + self.state % 4
-        return FakeStep(self._observation(), float(success), success)
+        return StepResult(self._observation(), float(success), success)
 
     def close(self) -> None:
         pass
