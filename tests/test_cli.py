@@ -102,3 +102,17 @@ def test_missing_artifact_is_named(workspace):
 def test_verify_passes_on_intact_artifacts(workspace):
     code, output = _run("verify")
     assert code == 0 and output.startswith("ok    data/demo")
+
+
+def test_a_stage_reading_another_split_refuses_to_run(tmp_path, monkeypatch):
+    from pave_core.collect import EpisodeJob
+    from pave_core.episodes.splits import init_state_ids
+    from tests.fakes import FakeEnvSpec
+
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(__file__.replace("tests/test_cli.py", "params.yaml"), tmp_path / "params.yaml")
+    leaked = [EpisodeJob("Lift", 0, "demo", 0), EpisodeJob("Lift", init_state_ids("heldout", 1)[0], "heldout", 0)]
+    _collect(tmp_path / "data" / "demo", env=FakeEnvSpec(image_size=64), jobs=leaked)
+    code, output = _run("encode", "--round", "0")
+    assert code == 2 and "is from split 'heldout'; this stage reads only ['demo']" in _error_line(output)
+    assert not (tmp_path / "data" / "r0").exists()
