@@ -7,14 +7,14 @@ from pathlib import Path
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
 from pave_core.pool import pool_members, write_pool
-from stages.common import DATA_ROOT, artifact_dir, existing_output
+from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
 
 READS = ()
 
 
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+    _, chash = stage_params(params_file, READS)  # reads no section, but params.yaml must be valid
     dest = artifact_dir("pool", round, data_root)
-    chash = "no-params"
     if existing_output(dest, chash) is not None:
         return dest
     inputs, previous, new = [], [], None
