@@ -208,6 +208,7 @@ stages:
       deps:
         - data/r${key}/pool
         - data/r${key}/critic
+        - data/r0/actor
         - stages/advantages.py
         - stages/common.py
         - pave_core/labels.py

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -10,6 +11,7 @@ import pyarrow.parquet as pq
 from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
 from pave_core.episodes.manifest import write_parquet
 from pave_core.labels import ADVANTAGES_FILE, advantage_table
+from pave_core.models.actor import CONFIG_FILE
 from pave_core.pool import pool_anchors, pool_members
 from pave_core.train.critic import VALUES_FILE
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
@@ -31,7 +33,9 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     if values["episode_id"].to_pylist() != frames["episode_id"].to_pylist() or \
             values["t"].to_pylist() != frames["t"].to_pylist():
         raise StageError(f"{critic.path}/{VALUES_FILE}: rows do not match the pool's anchors")
-    chunk = params.advantages.n_step  # eligibility needs the whole H = N chunk (sec. 3.2)
+    # eligibility needs the actor's whole chunk of H actions (the paper sets N = H = 20)
+    chunk = json.loads(open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
+                       .file(CONFIG_FILE).read_text())["chunk_size"]
     horizon = {task: params.sim.task_horizon(task) for task in set(frames["task"].to_pylist())}
     table = advantage_table(frames, values["value"].to_numpy(), horizon, params.advantages.n_step, chunk)
     with ArtifactWriter(dest, kind="advantages", stage="advantages", round=round, config_hash=chash,
