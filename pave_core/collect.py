@@ -22,7 +22,7 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from pave_core.artifacts import Artifact, ArtifactWriter, sha256_file
+from pave_core.artifacts import Artifact, ArtifactWriter, sha256_file, sha256_json
 from pave_core.episodes.manifest import MANIFEST_FILE, write_manifest
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, EpisodeMeta, EpisodeWriter, read_episode
 from pave_core.sim.env import make_env
@@ -201,12 +201,16 @@ def _run_job(job: EpisodeJob) -> EpisodeMeta:
     return _WORKER(job)
 
 
-def staging_dir(dest: Path, config_hash: str) -> Path:
-    return dest.parent / ".staging" / f"{dest.name}-{config_hash[:16]}"
+def staging_dir(dest: Path, config_hash: str, inputs: Sequence[Artifact] = ()) -> Path:
+    """Where a collection's finished episodes wait: keyed by its params and its input artifacts
+    (the actor rolled out), so a rerun after the actor changed never reuses the old actor's episodes."""
+    key = sha256_json([config_hash] + [a.hash for a in inputs])
+    return dest.parent / ".staging" / f"{dest.name}-{key[:16]}"
 
 
-def _finished_episode(path: Path, config_hash: str) -> EpisodeMeta | None:
-    """An episode left by an earlier, killed run: reused only if complete and from the same params."""
+def _finished_episode(path: Path, job: EpisodeJob, config_hash: str, policy_version: str) -> EpisodeMeta | None:
+    """An episode left by an earlier, killed run: reused only if complete and made by this job,
+    these params and this controller."""
     if not path.is_file():
         return None
     try:
@@ -214,7 +218,8 @@ def _finished_episode(path: Path, config_hash: str) -> EpisodeMeta | None:
     except CorruptEpisodeError:
         path.unlink()
         return None
-    if meta.config_hash != config_hash:
+    if (meta.config_hash, meta.policy_version, meta.task, meta.init_state_id) != \
+            (config_hash, policy_version, job.task, job.init_state_id):
         path.unlink()
         return None
     return meta
@@ -232,7 +237,8 @@ def collect(
     jobs = sorted(jobs, key=lambda j: (j.task, j.init_state_id))  # a worker stays on one task
     done: dict[str, EpisodeMeta] = {}
     for job in jobs:
-        meta = _finished_episode(staging / EPISODES_DIR / f"{job.episode_id}.mcap", settings.config_hash)
+        meta = _finished_episode(staging / EPISODES_DIR / f"{job.episode_id}.mcap", job, settings.config_hash,
+                                 spec.policy_version)
         if meta is not None:
             done[job.episode_id] = meta
     todo = [job for job in jobs if job.episode_id not in done]
@@ -278,7 +284,7 @@ def collect_to_artifact(
     on_episode: Callable[[EpisodeMeta], None] | None = None,
 ) -> Path:
     """Collect ``jobs`` (resuming from staging) and publish ``dest`` = episodes/ + manifest.parquet."""
-    staging = staging_dir(dest, settings.config_hash)
+    staging = staging_dir(dest, settings.config_hash, inputs)
     metas = collect(jobs, spec, settings, staging, workers, on_episode)
     rows = []
     with ArtifactWriter(dest, kind="collection", stage=stage, round=round,

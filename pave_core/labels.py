@@ -39,6 +39,8 @@ class NonFiniteValueError(ValueError):
 
 def _episode_slices(episode_ids: list[str]) -> list[tuple[int, int]]:
     """Contiguous (start, stop) row ranges of each episode (frames are written episode by episode)."""
+    if not episode_ids:
+        return []
     bounds = [0] + [i for i in range(1, len(episode_ids)) if episode_ids[i] != episode_ids[i - 1]]
     return list(zip(bounds, bounds[1:] + [len(episode_ids)]))
 
@@ -50,16 +52,17 @@ def advantage_table(frames: pa.Table, values: np.ndarray, task_horizon: dict[str
         bad = frames["episode_id"][int(np.flatnonzero(~np.isfinite(values))[0])]
         raise NonFiniteValueError(f"critic value is not finite for episode {bad}")
     ids = frames["episode_id"].to_pylist()
+    all_t, all_segments = frames["t"].to_numpy(), frames["segment"].to_numpy()
     columns: dict[str, list] = {name: [] for name in ADVANTAGES_SCHEMA.names}
     for start, stop in _episode_slices(ids):
         row = frames.slice(start, 1).to_pylist()[0]
         length, horizon = row["length"], task_horizon[row["task"]]
-        if stop - start != length or frames["t"][start].as_py() != 0:
+        if not np.array_equal(all_t[start:stop], np.arange(length)):
             raise ValueError(f"episode {row['episode_id']}: frames are not its anchors 0..{length - 1}")
         rewards = episode_rewards(length, row["outcome"] == "success", horizon)
         returns = returns_to_go(rewards)
         nstep = nstep_advantages(rewards, values[start:stop], horizon, n_step)
-        segments = frames["segment"].to_numpy()[start:stop]
+        segments = all_segments[start:stop]
         eligible = valid_chunk_mask(segments, chunk, censored=row["outcome"] == "censored")
         columns["episode_id"] += [row["episode_id"]] * length
         columns["task"] += [row["task"]] * length

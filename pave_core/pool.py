@@ -8,10 +8,11 @@ import json
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 import torch
 
 from pave_core.artifacts import Artifact, IntegrityError, open_artifact
-from pave_core.features import load_features
+from pave_core.features import FRAMES_FILE, load_features
 
 POOL_FILE = "pool.json"
 
@@ -34,11 +35,14 @@ def write_pool(out_dir: Path, previous: list[Artifact], new: Artifact | None) ->
     (out_dir / POOL_FILE).write_text(json.dumps({"members": records}, indent=2) + "\n")
 
 
-def pool_anchors(members: list[Artifact]):
+def pool_frames(members: list[Artifact]) -> pa.Table:
+    """The frames of every pooled anchor, members in round order (no tokens are loaded)."""
+    return pa.concat_tables([pq.read_table(member.file(FRAMES_FILE)) for member in members])
+
+
+def pool_anchors(members: list[Artifact]) -> tuple[pa.Table, torch.Tensor]:
     """(frames of every pooled anchor, their cached current tokens), members in round order."""
     loaded = [load_features(member) for member in members]
-    if not loaded:
-        raise ValueError("the pool is empty: round 1 onwards pools rollouts")
     frames = pa.concat_tables([f.frames for f in loaded])
     current = torch.cat([f.current[torch.tensor(f.frames["feature_row"].to_numpy())] for f in loaded])
     return frames, current

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Sequence
 
 import pyarrow as pa
+import torch
 
 from pave_core.artifacts import Artifact, ArtifactWriter, open_artifact
 from pave_core.config import Params
@@ -43,6 +44,7 @@ def train_into(dest: Path, round: int, params: Params, config_hash: str, config:
                init_from: Artifact | None = None) -> Path:
     """Train on ``parts`` and publish the actor artifact (weights, tokenizer, normaliser, log)."""
     demos = inputs[0]
+    torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
     data = build_training_set(parts, config.horizon_fractions, config.chunk_size, normalizer)
     version = hashlib.sha256(":".join([config_hash] + [a.hash for a in inputs]).encode()).hexdigest()[:12]
     hp = params.actor
@@ -60,8 +62,8 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     """Round 0 only (the CLI sends later rounds to another module)."""
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("actor", round, data_root)
-    if existing_output(dest, chash) is not None:
-        return dest
     demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")
+    if existing_output(dest, chash, [demos]) is not None:
+        return dest
     return train_into(dest, 0, params, chash, actor_config(params, demos),
                       [TrainingPart(load_features(demos), expert_demonstrations)], [demos])

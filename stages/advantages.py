@@ -12,7 +12,7 @@ from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
 from pave_core.episodes.manifest import write_parquet
 from pave_core.labels import ADVANTAGES_FILE, advantage_table
 from pave_core.models.actor import CONFIG_FILE
-from pave_core.pool import pool_anchors, pool_members
+from pave_core.pool import pool_frames, pool_members
 from pave_core.train.critic import VALUES_FILE
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
 
@@ -28,7 +28,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     critic = open_artifact(artifact_dir("critic", round, data_root), kind="critic")
     if critic.meta["inputs"][0]["hash"] != pool.hash:
         raise StageError(f"{critic.path}: scored another pool than {pool.path}")
-    frames, _ = pool_anchors(pool_members(pool))
+    frames = pool_frames(pool_members(pool))
     values = pq.read_table(critic.file(VALUES_FILE))
     if values["episode_id"].to_pylist() != frames["episode_id"].to_pylist() or \
             values["t"].to_pylist() != frames["t"].to_pylist():

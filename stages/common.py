@@ -48,15 +48,18 @@ def stage_params(params_file: Path, reads: Sequence[str]) -> tuple[Params, str]:
     return params, config_hash(params, reads)
 
 
-def existing_output(dest: Path, config_hash_: str) -> Artifact | None:
-    """A finished output made with the same params is up to date; any other one is refused,
-    because artifacts are never overwritten (``dvc repro`` deletes a stage's outputs itself)."""
+def existing_output(dest: Path, config_hash_: str, inputs: Sequence[Artifact] | None = None) -> Artifact | None:
+    """A finished output made with the same params (and, when given, from the same input artifacts)
+    is up to date; any other one is refused, because artifacts are never overwritten (``dvc repro``
+    deletes a stage's outputs itself)."""
     if not dest.exists():
         return None
     artifact = open_artifact(dest)
     if artifact.config_hash != config_hash_:
         raise StageError(f"{dest}: exists from other params (config {artifact.config_hash[:12]}); "
                          "remove it or run `dvc repro`")
+    if inputs is not None and [r["hash"] for r in artifact.meta["inputs"]] != [a.hash for a in inputs]:
+        raise StageError(f"{dest}: exists from other inputs than the current ones; remove it or run `dvc repro`")
     artifact.verify()
     typer.echo(f"{dest}: up to date (artifact {artifact.hash[:12]})", err=True)
     return artifact

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import torch
 from safetensors.torch import save_file
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
@@ -18,7 +19,7 @@ from pave_core.models.tokenizer import load_tokenizer
 from pave_core.pool import pool_anchors, pool_members
 from pave_core.train.critic import (CALIBRATION_FILE, VALUES_FILE, calibration_table, frozen_state_tokens,
                                     score_pool, value_targets)
-from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
+from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
 
 READS = ("sim", "critic")
 
@@ -26,12 +27,15 @@ READS = ("sim", "critic")
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("critic", round, data_root)
-    if existing_output(dest, chash) is not None:
-        return dest
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
     base = open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
+    if existing_output(dest, chash, [pool, base]) is not None:
+        return dest
     base.verify()
     frames, current = pool_anchors(pool_members(pool))
+    if frames.num_rows == 0:
+        raise StageError(f"{pool.path}: no pooled anchor to train a critic on (every rollout censored?)")
+    torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
     actor = load_actor(base.path)
     states = frozen_state_tokens(actor, load_tokenizer(base.path), current, frames["instruction"].to_pylist())
     horizon = {task: params.sim.task_horizon(task) for task in set(frames["task"].to_pylist())}

@@ -23,7 +23,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("eval", round, data_root)
     actor = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
-    evaluation = existing_output(dest, chash)
+    evaluation = existing_output(dest, chash, [actor])
     if evaluation is None:
         actor.verify()  # workers load the checkpoint by path: check every byte first
         ev, sim = params.evaluate, params.sim

@@ -23,12 +23,13 @@ READS = ("model", "actor", "evolve")
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("actor", round, data_root)
-    if existing_output(dest, chash) is not None:
-        return dest
     demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")
     base = open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
     labels_artifact = open_artifact(artifact_dir("labels", round, data_root), kind="labels")
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
+    if existing_output(dest, chash, [demos, base, labels_artifact, pool]) is not None:
+        return dest
+    base.verify()  # its weights are loaded by path as the starting point
     if labels_artifact.meta["inputs"][0]["hash"] != pool.hash:
         raise StageError(f"{labels_artifact.path}: labels of another pool than {pool.path}")
     labels = pq.read_table(labels_artifact.file(LABELS_FILE))
@@ -40,8 +41,8 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
 
     share = params.evolve.demo_share
     members = pool_members(pool)
-    parts = [TrainingPart(load_features(demos), condition, share)]
-    parts += [TrainingPart(load_features(m), condition, (1 - share) / len(members)) for m in members]
+    parts = [TrainingPart(load_features(demos), condition, share, group="demo")]
+    parts += [TrainingPart(load_features(m), condition, 1 - share, group="pool") for m in members]
     return train_into(dest, round, params, chash, actor_config(params, demos), parts,
                       [demos, base, labels_artifact, pool], Normalizer.load(base.file(NORMALIZER_FILE)),
                       init_from=base)

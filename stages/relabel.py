@@ -12,7 +12,7 @@ from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
 from pave_core.episodes.manifest import write_parquet
 from pave_core.features import FRAMES_FILE
 from pave_core.labels import ADVANTAGES_FILE, LABELS_FILE, label_table
-from pave_core.pool import pool_anchors, pool_members
+from pave_core.pool import pool_frames, pool_members
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
 
 READS = ("relabel",)
@@ -28,7 +28,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     if advantages.meta["inputs"][0]["hash"] != pool.hash:
         raise StageError(f"{advantages.path}: computed on another pool than {pool.path}")
     demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")
-    frames, _ = pool_anchors(pool_members(pool))
+    frames = pool_frames(pool_members(pool))
     table = pq.read_table(advantages.file(ADVANTAGES_FILE))
     demo_frames = pq.read_table(demos.file(FRAMES_FILE))
     experts = demo_frames.filter(pc.and_(pc.equal(demo_frames["action_source"], "expert"),
@@ -39,7 +39,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     with ArtifactWriter(dest, kind="labels", stage="relabel", round=round, config_hash=chash,
                         inputs=[pool, advantages, demos], extra={"warnings": warnings}) as tmp:
         write_parquet(labels, tmp / LABELS_FILE, {
-            **lineage_metadata(pool=pool, advantages=advantages, critic=open_artifact(
-                advantages.meta["inputs"][1]["path"], kind="critic"), demos=demos),
+            **lineage_metadata(pool=pool, advantages=advantages, demos=demos),
+            "pave.critic_hash": advantages.meta["inputs"][1]["hash"],
             "pave.config_hash": chash, "pave.warnings": "; ".join(warnings)})
     return dest

@@ -18,10 +18,10 @@ READS = ("sim", "collect_rollouts")
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("rollouts", round, data_root)
-    if existing_output(dest, chash) is not None:
+    actor = open_artifact(artifact_dir("actor", round - 1, data_root), kind="actor")
+    if existing_output(dest, chash, [actor]) is not None:
         return dest
     rollouts, sim = params.collect_rollouts, params.sim
-    actor = open_artifact(artifact_dir("actor", round - 1, data_root), kind="actor")
     actor.verify()  # workers load the checkpoint by path: check every byte first
     # round r takes the r-th block of evolution initial states, so rounds never repeat a state
     offset = (round - 1) * rollouts.episodes_per_task

@@ -89,6 +89,17 @@ def test_killed_collection_resumes_with_only_the_missing_episodes(tmp_path):
     assert (uninterrupted / MANIFEST_FILE).read_bytes() == (dest / MANIFEST_FILE).read_bytes()
 
 
+def test_staging_is_keyed_by_the_input_artifacts(tmp_path):
+    from pave_core.artifacts import ArtifactWriter, open_artifact
+
+    for name in ("actor_a", "actor_b"):
+        with ArtifactWriter(tmp_path / name, kind="actor", stage="actor", round=0, config_hash=name) as tmp:
+            (tmp / "w").write_bytes(name.encode())
+    a, b = open_artifact(tmp_path / "actor_a"), open_artifact(tmp_path / "actor_b")
+    dest = tmp_path / "rollouts"
+    assert staging_dir(dest, "c" * 64, [a]) != staging_dir(dest, "c" * 64, [b]) != staging_dir(dest, "c" * 64)
+
+
 def test_resume_discards_corrupt_and_foreign_episodes(tmp_path):
     dest = tmp_path / "demo"
     staged = staging_dir(dest, "c" * 64) / "episodes"

@@ -15,7 +15,7 @@ from tests.test_features import encoded  # noqa: F401  (fixture)
 
 
 def test_chunk_mask_stops_at_episode_end_and_segment_break():
-    frames = pa.table({"episode_id": ["a"] * 4 + ["b"] * 2, "segment": [0, 0, 1, 1, 0, 0],
+    frames = pa.table({"episode_id": ["a"] * 4 + ["b"] * 2, "t": [0, 1, 2, 3, 0, 1], "segment": [0, 0, 1, 1, 0, 0],
                        "action": [[float(i)] * 7 for i in range(6)]})
     chunks, mask = _chunks(frames, horizon=3)
     assert mask.tolist() == [[True, True, False], [True, False, False], [True, True, False],
@@ -76,8 +76,8 @@ def test_mixture_shares_and_target_rows_of_two_parts(trained):
     _, single, _ = trained
     features = load_features(open_artifact(trained[0].parent / "features"))
     fractions = (0.5, 1.0)
-    mixed = build_training_set([TrainingPart(features, lambda row: "positive", 0.75),
-                                TrainingPart(features, lambda row: "negative", 0.25)], fractions, 20,
+    mixed = build_training_set([TrainingPart(features, lambda row: "positive", 0.75, "demo"),
+                                TrainingPart(features, lambda row: "negative", 0.25, "pool")], fractions, 20,
                                normalizer=single.normalizer)
     n = len(single.conditions)
     assert len(mixed.conditions) == 2 * n and mixed.conditions[n:] == ["negative"] * n
@@ -88,3 +88,11 @@ def test_mixture_shares_and_target_rows_of_two_parts(trained):
     assert torch.equal(mixed.mh_rows[n:][valid], single.mh_rows[valid] + len(features.targets))
     torch.testing.assert_close(mixed.targets[mixed.mh_rows[n:][valid]], single.targets[single.mh_rows[valid]])
     torch.testing.assert_close(mixed.chunks[n:], single.chunks)
+    # two members of one group share its weight per anchor, whatever each member's size
+    first_only = lambda row: "positive" if row["episode_id"].endswith("0000000") else None  # noqa: E731
+    grouped = build_training_set([TrainingPart(features, lambda row: "positive", 0.5, "demo"),
+                                  TrainingPart(features, first_only, 0.5, "pool"),
+                                  TrainingPart(features, lambda row: "negative", 0.5, "pool")], fractions, 20,
+                                 normalizer=single.normalizer)
+    pool_weights = grouped.sample_weight[n:]
+    assert torch.allclose(pool_weights, pool_weights[0]) and pool_weights.sum().item() == pytest.approx(0.5)

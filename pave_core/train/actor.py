@@ -53,14 +53,18 @@ class TrainingSet:
 def _chunks(frames: pa.Table, horizon: int) -> tuple[np.ndarray, np.ndarray]:
     """Action chunk a_{t:t+H-1} of each anchor and its mask: valid where the step lies inside the
     episode and in the anchor's provenance segment (endpoint replication is no real action)."""
+    count = frames.num_rows
+    if count == 0:
+        return np.zeros((0, horizon, 7), np.float32), np.zeros((0, horizon), bool)
     episode = np.asarray(frames["episode_id"].to_pylist())
     segment = frames["segment"].to_numpy()
+    t = frames["t"].to_numpy()
     actions = np.asarray(frames["action"].to_pylist(), np.float32)
-    count = len(actions)
     steps = np.arange(count)[:, None] + np.arange(horizon)[None, :]
     inside = steps < count
     steps = np.minimum(steps, count - 1)
-    same = inside & (episode[steps] == episode[:, None]) & (segment[steps] == segment[:, None])
+    same = (inside & (episode[steps] == episode[:, None]) & (segment[steps] == segment[:, None])
+            & (t[steps] == t[:, None] + np.arange(horizon)[None, :]))
     return actions[steps] * same[..., None], same
 
 
@@ -84,11 +88,13 @@ def _target_rows(features: Features, fractions: Sequence[float]) -> tuple[np.nda
 class TrainingPart:
     """One source of anchors: a features artifact, which of its anchors train under which condition
     (``condition_of(frame) -> 'positive' | 'negative' | 'null' | None``, None = not trained on), and
-    the share of every batch drawn from it (the 3:1 demo:evolution mixture of eq. 19)."""
+    the share of every batch its ``group`` gets, spread evenly over all the group's anchors (the 3:1
+    demo:evolution mixture of eq. 19: every pooled anchor is equally likely, whatever its round)."""
 
     features: Features
     condition_of: Callable[[dict], str | None]
     share: float = 1.0
+    group: str = "all"
 
 
 def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float], horizon: int,
@@ -110,11 +116,16 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
                 "proprio": np.asarray(frames["proprio"].to_pylist(), np.float32)[keep],
                 "local_row": shift(local_row[keep]), "mh_rows": shift(mh_rows[keep]),
                 "instructions": [i for i, k in zip(frames["instruction"].to_pylist(), keep) if k],
-                "conditions": [c for c in conditions if c is not None],
-                "weight": np.full(int(keep.sum()), part.share / keep.sum())})
+                "conditions": [c for c in conditions if c is not None], "group": part.group,
+                "share": part.share, "count": int(keep.sum())})
         target_offset += len(part.features.targets)
     if not pieces:
         raise ValueError("no anchor to train on (no successful demonstration?)")
+    group_size: dict[str, int] = {}
+    for piece in pieces:
+        group_size[piece["group"]] = group_size.get(piece["group"], 0) + piece["count"]
+    for piece in pieces:  # a group without any anchor leaves its share to the others (renormalised)
+        piece["weight"] = np.full(piece["count"], piece["share"] / group_size[piece["group"]])
     cat = lambda key: np.concatenate([p[key] for p in pieces])  # noqa: E731
     normalizer = normalizer or Normalizer.fit(cat("actions"), cat("proprio"))
     mask = cat("mask")
@@ -127,7 +138,7 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
         local_row=torch.from_numpy(cat("local_row")), mh_rows=torch.from_numpy(cat("mh_rows")),
         instructions=[i for p in pieces for i in p["instructions"]],
         conditions=[c for p in pieces for c in p["conditions"]],
-        sample_weight=torch.from_numpy(cat("weight")), normalizer=normalizer)
+        sample_weight=torch.from_numpy(cat("weight") / cat("weight").sum()), normalizer=normalizer)
 
 
 def make_tokenizer(config: ActorConfig):
