@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Headless MuJoCo rendering needs EGL on Mesa (llvmpipe). Install the Debian libraries if missing.
 set -euo pipefail
-if ldconfig -p | grep -q 'libEGL_mesa.so.0' && ldconfig -p | grep -q 'libEGL.so.1'; then
+ldconfig=$(command -v ldconfig || echo /sbin/ldconfig)  # /sbin may not be on a CI PATH
+if "$ldconfig" -p | grep -q 'libEGL_mesa.so.0' && "$ldconfig" -p | grep -q 'libEGL.so.1'; then
   exit 0
 fi
 if ! command -v apt-get >/dev/null; then
