@@ -14,7 +14,7 @@ from pave_core.labels import ADVANTAGES_FILE, advantage_table
 from pave_core.models.actor import CONFIG_FILE
 from pave_core.pool import pool_frames, pool_members
 from pave_core.train.critic import VALUES_FILE
-from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, require_made_from, stage_params
 
 READS = ("sim", "advantages")
 
@@ -22,12 +22,11 @@ READS = ("sim", "advantages")
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("advantages", round, data_root)
-    if existing_output(dest, chash) is not None:
-        return dest
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
     critic = open_artifact(artifact_dir("critic", round, data_root), kind="critic")
-    if critic.meta["inputs"][0]["hash"] != pool.hash:
-        raise StageError(f"{critic.path}: scored another pool than {pool.path}")
+    if existing_output(dest, chash, [pool, critic]) is not None:
+        return dest
+    require_made_from(critic, pool)
     frames = pool_frames(pool_members(pool))
     values = pq.read_table(critic.file(VALUES_FILE))
     if values["episode_id"].to_pylist() != frames["episode_id"].to_pylist() or \

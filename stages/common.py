@@ -31,6 +31,12 @@ def artifact_dir(kind: str, round: int, data_root: Path = DATA_ROOT) -> Path:
     return data_root / f"r{round}" / kind
 
 
+def require_made_from(artifact: Artifact, parent: Artifact) -> None:
+    """Refuse ``artifact`` unless ``parent`` (as it is now) is its first recorded input."""
+    if artifact.meta["inputs"][0]["hash"] != parent.hash:
+        raise StageError(f"{artifact.path}: made from another {parent.kind} than {parent.path} holds now")
+
+
 def one_line_errors(command: Callable) -> Callable:
     @functools.wraps(command)
     def wrapper(*args, **kwargs):

@@ -15,7 +15,7 @@ from pave_core.normalizer import NORMALIZER_FILE, Normalizer
 from pave_core.pool import pool_members
 from pave_core.train.actor import TrainingPart
 from stages.actor import actor_config, train_into
-from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+from stages.common import DATA_ROOT, artifact_dir, existing_output, require_made_from, stage_params
 
 READS = ("model", "actor", "evolve")
 
@@ -30,8 +30,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     if existing_output(dest, chash, [demos, base, labels_artifact, pool]) is not None:
         return dest
     base.verify()  # its weights are loaded by path as the starting point
-    if labels_artifact.meta["inputs"][0]["hash"] != pool.hash:
-        raise StageError(f"{labels_artifact.path}: labels of another pool than {pool.path}")
+    require_made_from(labels_artifact, pool)
     labels = pq.read_table(labels_artifact.file(LABELS_FILE))
     label_of = {(e, t): c for e, t, c in zip(labels["episode_id"].to_pylist(), labels["t"].to_pylist(),
                                              labels["label"].to_pylist())}

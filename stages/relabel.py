@@ -13,7 +13,7 @@ from pave_core.episodes.manifest import write_parquet
 from pave_core.features import FRAMES_FILE
 from pave_core.labels import ADVANTAGES_FILE, LABELS_FILE, label_table
 from pave_core.pool import pool_frames, pool_members
-from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+from stages.common import DATA_ROOT, artifact_dir, existing_output, require_made_from, stage_params
 
 READS = ("relabel",)
 
@@ -21,13 +21,12 @@ READS = ("relabel",)
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("labels", round, data_root)
-    if existing_output(dest, chash) is not None:
-        return dest
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
     advantages = open_artifact(artifact_dir("advantages", round, data_root), kind="advantages")
-    if advantages.meta["inputs"][0]["hash"] != pool.hash:
-        raise StageError(f"{advantages.path}: computed on another pool than {pool.path}")
     demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")
+    if existing_output(dest, chash, [pool, advantages, demos]) is not None:
+        return dest
+    require_made_from(advantages, pool)
     frames = pool_frames(pool_members(pool))
     table = pq.read_table(advantages.file(ADVANTAGES_FILE))
     demo_frames = pq.read_table(demos.file(FRAMES_FILE))

@@ -34,3 +34,18 @@ def test_a_member_that_changed_is_refused(tmp_path):
     record.write_text(record.read_text().replace('"round": 1', '"round": 7'))
     with pytest.raises(IntegrityError, match="r1: changed since pool"):
         pool_members(pool)
+
+
+def test_labels_made_from_another_pool_are_refused(tmp_path):
+    from stages.common import StageError, require_made_from
+
+    one = _features(tmp_path / "r1", b"1")
+    pool = _pool(tmp_path / "p1", [], one)
+    other = _pool(tmp_path / "p2", [], _features(tmp_path / "r1b", b"2"))
+    with ArtifactWriter(tmp_path / "labels", kind="labels", stage="relabel", round=1, config_hash="c",
+                        inputs=[pool]) as tmp:
+        (tmp / "labels.parquet").write_bytes(b"x")
+    labels = open_artifact(tmp_path / "labels")
+    require_made_from(labels, pool)
+    with pytest.raises(StageError, match=r"labels: made from another pool than .*p2"):
+        require_made_from(labels, other)
