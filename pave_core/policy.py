@@ -9,7 +9,6 @@ running once per chunk.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 

@@ -5,7 +5,6 @@ import sys
 import time
 
 import polars as pl
-import pytest
 
 from pave_core.artifacts import open_artifact
 from pave_core.collect import CollectSettings, EpisodeJob, collect_to_artifact, staging_dir

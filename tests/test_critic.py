@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from pave_core.models.critic import CriticConfig, ValueCritic
-from pave_core.train.critic import calibration_table, episode_folds, score_pool, train_critic, value_targets
+from pave_core.train.critic import calibration_table, episode_folds, score_pool, value_targets
 
 torch.set_num_threads(1)
 
