@@ -36,6 +36,7 @@ actor:
   use_vision: true
   steps: 6000
   batch_size: 32
+  balance_tasks: true
   lr: 0.0003
   weight_decay: 0.01
   warmup_steps: 200

@@ -54,6 +54,9 @@ actor:
   # Optimizer updates and batch (paper: 30,000 updates at batch 128 on GPUs).
   steps: 6000
   batch_size: 32
+  # Equal share of each batch per task (false: uniform over anchors, so PickPlaceCan's long
+  # episodes take 60% of the default demos' batches and Lift 13%).
+  balance_tasks: true
   lr: 3.0e-4
   weight_decay: 0.01
   warmup_steps: 200

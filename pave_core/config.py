@@ -138,6 +138,9 @@ class ActorParams(_Section):
     use_vision: bool = Field(default=True, description="False: the blind (proprio-only) control.")
     steps: int = Field(default=6000, ge=1, description="Optimizer updates (paper: 30,000 on GPUs).")
     batch_size: int = Field(default=32, ge=1)
+    balance_tasks: bool = Field(default=True, description=(
+        "Give every task an equal share of each batch; False samples anchors uniformly, so tasks with "
+        "long episodes dominate (PickPlaceCan demos hold 4.7x Lift's anchors)."))
     lr: float = Field(default=3e-4, gt=0.0)
     weight_decay: float = Field(default=0.01, ge=0.0)
     warmup_steps: int = Field(default=200, ge=0)

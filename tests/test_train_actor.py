@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pyarrow as pa
 import pytest
@@ -96,3 +98,25 @@ def test_mixture_shares_and_target_rows_of_two_parts(trained):
                                  normalizer=single.normalizer)
     pool_weights = grouped.sample_weight[n:]
     assert torch.allclose(pool_weights, pool_weights[0]) and pool_weights.sum().item() == pytest.approx(0.5)
+
+
+def test_balance_tasks_gives_every_task_an_equal_share_of_its_group(trained):
+    _, single, _ = trained
+    features = load_features(open_artifact(trained[0].parent / "features"))
+    episodes = features.frames["episode_id"].to_pylist()
+    first = episodes[0]
+    tasks = ["Short" if e == first else "Long" for e in episodes]  # one episode vs all the others
+    two_tasks = dataclasses.replace(features, frames=features.frames.set_column(
+        features.frames.schema.get_field_index("task"), "task", pa.array(tasks)))
+    short = np.array(tasks) == "Short"
+    assert 0 < short.sum() < len(tasks) / 2
+    uniform = build_training_set([TrainingPart(two_tasks, lambda row: "positive")], (0.5, 1.0), 20,
+                                 normalizer=single.normalizer)
+    assert uniform.sample_weight[short].sum().item() == pytest.approx(short.mean())
+    balanced = build_training_set([TrainingPart(two_tasks, lambda row: "positive", 0.75, "demo"),
+                                   TrainingPart(features, lambda row: "negative", 0.25, "pool")], (0.5, 1.0), 20,
+                                  normalizer=single.normalizer, balance_tasks=True)
+    n = len(tasks)
+    assert balanced.sample_weight[:n][short].sum().item() == pytest.approx(0.375)
+    assert balanced.sample_weight[:n][~short].sum().item() == pytest.approx(0.375)
+    assert balanced.sample_weight[n:].sum().item() == pytest.approx(0.25)  # the pool's share is untouched

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 from dataclasses import dataclass
@@ -98,8 +99,12 @@ class TrainingPart:
 
 
 def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float], horizon: int,
-                       normalizer: Normalizer | None = None) -> TrainingSet:
-    """The anchors of all parts, normalised with ``normalizer`` (fitted on them if None)."""
+                       normalizer: Normalizer | None = None, balance_tasks: bool = False) -> TrainingSet:
+    """The anchors of all parts, normalised with ``normalizer`` (fitted on them if None).
+
+    ``balance_tasks`` splits each group's share evenly over its tasks before spreading it over their
+    anchors, so a task with short episodes (Lift: 35 steps) is not drowned by one with long ones
+    (PickPlaceCan: 160 steps, 4.7x the anchors for the same number of demonstrations)."""
     pieces, target_offset = [], 0
     for part in parts:
         frames = part.features.frames
@@ -116,16 +121,20 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
                 "proprio": np.asarray(frames["proprio"].to_pylist(), np.float32)[keep],
                 "local_row": shift(local_row[keep]), "mh_rows": shift(mh_rows[keep]),
                 "instructions": [i for i, k in zip(frames["instruction"].to_pylist(), keep) if k],
+                "tasks": np.asarray(frames["task"].to_pylist())[keep],
                 "conditions": [c for c in conditions if c is not None], "group": part.group,
                 "share": part.share, "count": int(keep.sum())})
         target_offset += len(part.features.targets)
     if not pieces:
         raise ValueError("no anchor to train on (no successful demonstration?)")
-    group_size: dict[str, int] = {}
+    # an anchor's weight: its group's share, split over the group's tasks when balancing, then
+    # evenly over the anchors of that (group, task); an empty group leaves its share to the others
+    stratum = lambda piece: [(piece["group"], task if balance_tasks else "") for task in piece["tasks"]]  # noqa: E731
+    anchors = collections.Counter(key for piece in pieces for key in stratum(piece))
+    strata_per_group = collections.Counter(group for group, _ in anchors)
     for piece in pieces:
-        group_size[piece["group"]] = group_size.get(piece["group"], 0) + piece["count"]
-    for piece in pieces:  # a group without any anchor leaves its share to the others (renormalised)
-        piece["weight"] = np.full(piece["count"], piece["share"] / group_size[piece["group"]])
+        piece["weight"] = np.array([piece["share"] / strata_per_group[key[0]] / anchors[key]
+                                    for key in stratum(piece)], dtype=np.float64)
     cat = lambda key: np.concatenate([p[key] for p in pieces])  # noqa: E731
     normalizer = normalizer or Normalizer.fit(cat("actions"), cat("proprio"))
     mask = cat("mask")
