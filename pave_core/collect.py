@@ -27,7 +27,6 @@ from pave_core.episodes.manifest import MANIFEST_FILE, write_manifest
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, EpisodeMeta, EpisodeWriter, read_episode
 from pave_core.sim.env import make_env
 from pave_core.sim.experts import make_expert
-from pave_core.sim.tasks import get_task
 
 EPISODES_DIR = "episodes"
 
@@ -48,9 +47,10 @@ class Controller(Protocol):
     action_source: str
     policy_version: str
 
-    def reset(self, observation, episode_seed: int) -> None:
-        """Start an episode; a stochastic controller reseeds from ``episode_seed`` so an episode's
-        bytes do not depend on which worker ran it or what it ran before."""
+    def reset(self, observation, episode_seed: int, instruction: str) -> None:
+        """Start an episode given ``instruction``; a stochastic controller reseeds from
+        ``episode_seed`` so an episode's bytes do not depend on which worker ran it or what it
+        ran before."""
 
     def act(self, observation) -> np.ndarray: ...
 
@@ -69,7 +69,7 @@ class _ExpertController:
     def __init__(self, task: str, policy_version: str) -> None:
         self.expert, self.policy_version = make_expert(task), policy_version
 
-    def reset(self, observation, episode_seed: int) -> None:
+    def reset(self, observation, episode_seed: int, instruction: str) -> None:
         self.expert.reset(observation)  # scripted experts are deterministic
 
     def act(self, observation) -> np.ndarray:
@@ -85,7 +85,9 @@ class ExpertSpec:
 
 
 class EnvSpec(Protocol):
-    """A picklable recipe for a simulator, built inside each worker (perturbed ones later)."""
+    """A picklable recipe for a simulator, built inside each worker: plain (``SimEnvSpec``) or
+    perturbed (``pave_core.sim.perturbations.PerturbedEnvSpec``). The env's ``instruction`` is
+    what the controller is given and the episode records."""
 
     image_size: int
 
@@ -119,7 +121,7 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
     try:
         try:
             observation = env.reset(job.init_state_id)
-            controller.reset(observation, job.init_state_id)
+            controller.reset(observation, job.init_state_id, env.instruction)
         except Exception:
             writer.abort()
             raise
@@ -147,7 +149,7 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
                 outcome = "success"
                 break
         meta = EpisodeMeta(
-            episode_id=job.episode_id, task=job.task, instruction=get_task(job.task).instruction,
+            episode_id=job.episode_id, task=job.task, instruction=env.instruction,
             init_state_id=job.init_state_id, split=job.split, round=job.round,
             policy_version=controller.policy_version, action_source=controller.action_source,
             outcome=outcome, length=steps, config_hash=settings.config_hash,
@@ -177,6 +179,11 @@ class _Worker:
             self.task = job.task
         path = self.staging / EPISODES_DIR / f"{job.episode_id}.mcap"
         return run_episode(self.env, self.controller, job, self.settings, path)
+
+    def close(self) -> None:
+        if self.env is not None:
+            self.env.close()
+            self.env, self.task = None, None
 
 
 _WORKER: _Worker | None = None
@@ -259,8 +266,11 @@ def collect(
     try:
         if workers == 1 or len(todo) <= 1:
             _init_worker(spec, settings, staging)
-            for job in todo:
-                record(_run_job(job))
+            try:
+                for job in todo:
+                    record(_run_job(job))
+            finally:  # in this process: free the simulator and its GL context now, not at exit
+                _WORKER.close()
         elif todo:
             context = mp.get_context("spawn")  # fork would copy an EGL context and torch threads
             with context.Pool(min(workers, len(todo)), _init_worker, (spec, settings, staging)) as pool:

@@ -20,7 +20,6 @@ from pave_core.models.actor import CONFIG_FILE, WEIGHTS_FILE, WorldActionActor, 
 from pave_core.models.config import ActorConfig
 from pave_core.models.tokenizer import Condition, load_tokenizer, tokenize_prompts
 from pave_core.normalizer import NORMALIZER_FILE, Normalizer
-from pave_core.sim.tasks import get_task
 
 _OFFLINE_PREFIXES = ("local_predictor.", "mh_predictor.")
 
@@ -85,21 +84,20 @@ class PolicySpec:
     seed: int = 0
 
     def build(self, task: str) -> "PolicyController":
-        return PolicyController(load_policy(self.actor_dir, self.condition),
-                                get_task(task).instruction, self.execute_steps, self.policy_version, self.seed)
+        return PolicyController(load_policy(self.actor_dir, self.condition), self.execute_steps,
+                                self.policy_version, self.seed)
 
 
 class PolicyController:
     action_source = "policy"
 
-    def __init__(self, policy: Policy, instruction: str, execute_steps: int, policy_version: str,
-                 seed: int) -> None:
-        self.policy, self.instruction, self.seed = policy, instruction, seed
+    def __init__(self, policy: Policy, execute_steps: int, policy_version: str, seed: int) -> None:
+        self.policy, self.seed, self.instruction = policy, seed, ""
         self.execute_steps, self.policy_version = execute_steps, policy_version
         self._queue: list[np.ndarray] = []
 
-    def reset(self, observation, episode_seed: int) -> None:
-        self._queue = []
+    def reset(self, observation, episode_seed: int, instruction: str) -> None:
+        self._queue, self.instruction = [], instruction
         self.policy.generator.manual_seed(self.seed * 1_000_003 + episode_seed)
 
     def act(self, observation) -> np.ndarray:

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pave_core.sim.env import Observation, StepResult
+from pave_core.sim.tasks import get_task
 
 
 
@@ -16,8 +17,8 @@ class FakeEnv:
     """Succeeds after ``3 + init_state_id % 4`` steps, unless ``init_state_id`` is in ``never``;
     returns a NaN observation at step ``nan_at`` for ids in ``nan_ids``."""
 
-    def __init__(self, spec: "FakeEnvSpec") -> None:
-        self.spec = spec
+    def __init__(self, spec: "FakeEnvSpec", task: str) -> None:
+        self.spec, self.instruction = spec, get_task(task).instruction
 
     def _observation(self) -> Observation:
         rng = np.random.default_rng([self.state, self.t])
@@ -54,14 +55,14 @@ class FakeEnvSpec:
     nan_at: int = 2
 
     def build(self, task: str) -> FakeEnv:
-        return FakeEnv(self)
+        return FakeEnv(self, task)
 
 
 class FakeController:
     action_source = "expert"
     policy_version = "fake-expert"
 
-    def reset(self, observation, episode_seed: int) -> None:
+    def reset(self, observation, episode_seed: int, instruction: str) -> None:
         self.t = 0
 
     def act(self, observation) -> np.ndarray:

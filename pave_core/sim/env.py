@@ -48,6 +48,7 @@ __all__ = [
     "build_seed",
     "init_state_seed",
     "make_env",
+    "object_body_ids",
 ]
 
 ACTION_DIM = 7
@@ -135,16 +136,19 @@ def _import_robosuite():
     return robosuite
 
 
-def _object_reader(task: str, env: Any) -> Callable[[], np.ndarray]:
-    data = env.sim.data
+def object_body_ids(task: str, env: Any) -> list[int]:
+    """MuJoCo body ids of the task's main object(s), in the order of ``Observation.object_pos``."""
     if task == "Lift":
-        ids = [env.cube_body_id]
-    elif task == "Stack":
-        ids = [env.cubeA_body_id, env.cubeB_body_id]
-    elif task == "PickPlaceCan":
-        ids = [env.obj_body_id["Can"]]
-    else:  # pragma: no cover - guarded by the registry
-        raise AssertionError(task)
+        return [env.cube_body_id]
+    if task == "Stack":
+        return [env.cubeA_body_id, env.cubeB_body_id]
+    if task == "PickPlaceCan":
+        return [env.obj_body_id["Can"]]
+    raise AssertionError(task)  # pragma: no cover - guarded by the registry
+
+
+def _object_reader(task: str, env: Any) -> Callable[[], np.ndarray]:
+    data, ids = env.sim.data, object_body_ids(task, env)
     return lambda: np.array(data.body_xpos[ids], dtype=np.float64).reshape(-1)
 
 
