@@ -28,6 +28,7 @@ ROUND_STAGES = {
     "relabel": (None, "relabel", "Positive/negative/null labels of the pool and the demos (labels.parquet)."),
     "actor": ("actor", "evolve", "Train an actor: round 0 the base on demos; round r from the base on demos + labelled pool."),
     "evaluate": ("evaluate", "evaluate", "Roll the round's actor out on the held-out split; writes data/r<R>/metrics.json."),
+    "robustness": ("robustness", "robustness", "The round's actor under each perturbation dimension; data/r<R>/robustness.json."),
 }
 
 
@@ -44,6 +45,15 @@ def _round_command(name: str, base: str | None, later: str, doc: str) -> None:
 
 for _name, (_base, _later, _doc) in ROUND_STAGES.items():
     _round_command(_name, _base, _later, _doc)
+
+
+@app.command()
+@one_line_errors
+def report(params: Path = PARAMS) -> None:
+    """Write data/report/report.md and plots from the artifacts of rounds 0..rounds."""
+    from stages.report import run
+
+    run(params)
 
 
 @app.command("params")

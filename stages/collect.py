@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pave_core.collect import CollectSettings, EpisodeJob, ExpertSpec, SimEnvSpec, collect_to_artifact
+from pave_core.collect import CollectSettings, EnvSpec, EpisodeJob, ExpertSpec, SimEnvSpec, collect_to_artifact
 from pave_core.config import SimParams
 from pave_core.episodes.splits import init_state_ids
 from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
@@ -12,8 +12,9 @@ from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
 READS = ("sim", "collect_demo")
 
 
-def settings_for(sim: SimParams, config_hash: str) -> CollectSettings:
-    return CollectSettings(env=SimEnvSpec(sim.image_size), config_hash=config_hash,
+def settings_for(sim: SimParams, config_hash: str, env: EnvSpec | None = None) -> CollectSettings:
+    """Collection settings of params.sim: the plain simulator unless ``env`` is given."""
+    return CollectSettings(env=env or SimEnvSpec(sim.image_size), config_hash=config_hash,
                            horizons={task: sim.task_horizon(task) for task in sim.tasks})
 
 
