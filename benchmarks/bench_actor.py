@@ -30,6 +30,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import numpy as np
 import torch
 
+from pave_core.efficiency import latency_summary
 from pave_core.features import build_encoder
 from pave_core.models.actor import WorldActionActor, parameter_counts, save_actor
 from pave_core.models.config import ActorConfig
@@ -74,14 +75,9 @@ def latency(calls: int, warmup: int) -> dict:
             if i >= warmup:
                 times[name].append((time.perf_counter() - start) * 1000)
 
-    def summary(values: list[float]) -> dict:
-        ordered = sorted(values)
-        return {"p50_ms": round(statistics.median(ordered), 3),
-                "p95_ms": round(ordered[int(0.95 * (len(ordered) - 1))], 3)}
-
     return {
         "calls": calls, "threads": torch.get_num_threads(),
-        "actor_lambda_0.5": summary(times["full"]), "actor_lambda_0": summary(times["plain"]),
+        "actor_lambda_0.5": latency_summary(times["full"]), "actor_lambda_0": latency_summary(times["plain"]),
         "p50_ratio_aux_over_plain": round(statistics.median(times["full"]) / statistics.median(times["plain"]), 4),
         "online_parameters": {"lambda_0.5": full.online_parameters, "lambda_0": plain.online_parameters},
         "offline_only_parameters": {"lambda_0.5": full.offline_only_parameters,

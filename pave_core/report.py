@@ -1,0 +1,235 @@
+"""The run report: Markdown tables and PNG plots built only from evaluation, critic, label and
+training artifacts, each number next to the hash of the artifact it was read from.
+
+``RoundResults`` holds what one round produced (loaded by the caller); ``write_report`` turns
+the rounds into ``report.md`` plus plots. Sections follow the paper's tables: success per round
+(Table 7 shape) with a binomial standard error, per perturbation dimension (Table 3 shape),
+critic calibration, label statistics, loss curves and online efficiency (Table 5).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import polars as pl
+
+PLOTS = ("success_per_round.png", "robustness.png", "calibration.png", "losses.png")
+
+
+@dataclass
+class RoundResults:
+    round: int
+    metrics: dict  # data/r<R>/metrics.json
+    robustness: dict  # data/r<R>/robustness.json
+    train_log: pl.DataFrame  # the round's actor train_log.parquet
+    hashes: dict[str, str]  # artifact kind -> hash (eval, actor, robustness collections, critic, labels)
+    calibration: list[dict] | None = None  # the round's critic calibration bins (rounds >= 1)
+    labels: pl.DataFrame | None = None  # labels.parquet (rounds >= 1)
+    media: list[str] = field(default_factory=list)  # GIF paths relative to the report
+
+
+def _short(digest: str) -> str:
+    return f"`{digest[:12]}`"
+
+
+def _pct(rate: float | None) -> str:
+    return "—" if rate is None else f"{100 * rate:.1f}"
+
+
+def binomial_stderr(rate: float, episodes: int) -> float:
+    """Standard error of a success rate over ``episodes`` independent episodes."""
+    return math.sqrt(rate * (1 - rate) / episodes) if episodes else float("nan")
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
+
+
+def success_table(rounds: list[RoundResults], tasks: list[str]) -> str:
+    rows = []
+    for r in rounds:
+        m = r.metrics
+        cells = [f"{_pct(m['success_rate'][t])} ± {_pct(binomial_stderr(m['success_rate'][t], m['episodes'][t]))}"
+                 for t in tasks]
+        rows.append([str(r.round), *cells, _pct(m["mean_success_rate"]),
+                     str(sum(m["episodes"].values())), _short(m["artifact"])])
+    return _table(["round", *[f"{t} % ± s.e." for t in tasks], "mean %", "episodes", "eval artifact"], rows)
+
+
+def robustness_table(rounds: list[RoundResults]) -> str:
+    dimensions = sorted({d for r in rounds for d in r.robustness["dimensions"]})
+    if not dimensions:
+        return "_No perturbation dimension was evaluated (robustness.dimensions is empty)._"
+    rows = []
+    for r in rounds:
+        dims = r.robustness["dimensions"]
+        rows.append([str(r.round), _pct(r.metrics["mean_success_rate"]),
+                     *[_pct(dims[d]["mean_success_rate"]) if d in dims else "—" for d in dimensions],
+                     _pct(r.robustness["average"])])
+    episodes = rounds[-1].robustness["episodes_per_task"]
+    note = (f"Success % over tasks; {episodes} held-out episodes per task and dimension (the first of the "
+            f"clean evaluation's), strength {rounds[-1].robustness['strength']}. Collections: " +
+            ", ".join(f"{d} {_short(h)}" for d, h in sorted(
+                (d, v["artifact"]) for d, v in rounds[-1].robustness["dimensions"].items())) + " (last round).")
+    return _table(["round", "clean", *dimensions, "average"], rows) + "\n\n" + note
+
+
+def calibration_table(rounds: list[RoundResults]) -> str:
+    rows = []
+    for r in rounds:
+        if not r.calibration:
+            continue
+        filled = [b for b in r.calibration if b["count"]]
+        total = sum(b["count"] for b in filled)
+        error = sum(b["count"] * abs(b["mean_value"] - b["mean_return"]) for b in filled) / total
+        rows.append([str(r.round), str(total), f"{error:.4f}", _short(r.hashes["critic"])])
+    return _table(["round", "states", "mean abs(V - y) by bin", "critic artifact"], rows)
+
+
+def label_table(rounds: list[RoundResults]) -> str:
+    rows = []
+    for r in rounds:
+        if r.labels is None:
+            continue
+        labels = r.labels.with_columns(pl.col("label").fill_null("null"))  # null = ineligible, unlabelled
+        counts = labels.group_by(["task", "source", "label"]).len().sort(["task", "source", "label"])
+        for task in counts["task"].unique().sort().to_list():
+            of = counts.filter(pl.col("task") == task)
+            get = lambda source, label: int(of.filter((pl.col("source") == source)  # noqa: E731
+                                                      & (pl.col("label") == label))["len"].sum())
+            critic = labels.filter((pl.col("task") == task) & (pl.col("source") == "critic"))
+            scored = critic.filter(pl.col("label") != "null")
+            mean_adv = scored["advantage"].mean()
+            rows.append([str(r.round), task, str(get("critic", "positive")), str(get("critic", "negative")),
+                         str(get("critic", "null")), str(get("expert", "positive")),
+                         "—" if mean_adv is None else f"{mean_adv:.4f}", _short(r.hashes["labels"])])
+    return _table(["round", "task", "critic +", "critic −", "null (ineligible)", "expert +",
+                   "mean advantage (labelled)", "labels artifact"], rows)
+
+
+def loss_table(rounds: list[RoundResults]) -> str:
+    rows = []
+    for r in rounds:
+        last = r.train_log.sort("step").tail(1).to_dicts()[0]
+        rows.append([str(r.round), str(last["step"] + 1), *(f"{last[k]:.4f}" for k in ("loss", "fm", "local", "mh")),
+                     _short(r.hashes["actor"])])
+    return _table(["round", "updates", "loss", "L_FM", "L_local", "L_MH", "actor artifact"], rows)
+
+
+def efficiency_table(efficiency: dict, actor_hash: str) -> str:
+    return _table(["p50 ms / chunk", "p95 ms / chunk", "online parameters", "offline-only parameters",
+                   "peak RSS MiB", "actor artifact"],
+                  [[f"{efficiency['p50_ms']:.2f}", f"{efficiency['p95_ms']:.2f}", f"{efficiency['online_parameters']:,}",
+                    f"{efficiency['offline_only_parameters']:,}", f"{efficiency['peak_rss_mib']:.0f}",
+                    _short(actor_hash)]])
+
+
+def write_plots(rounds: list[RoundResults], tasks: list[str], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ids = [r.round for r in rounds]
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for task in tasks:
+        ax.plot(ids, [100 * r.metrics["success_rate"][task] for r in rounds], marker="o", label=task)
+    ax.plot(ids, [100 * r.metrics["mean_success_rate"] for r in rounds], "k--", marker="s", label="mean")
+    ax.set(xlabel="round", ylabel="held-out success %", xticks=ids, ylim=(-2, 102))
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / PLOTS[0], metadata={"Software": None})
+    plt.close(fig)
+
+    last = rounds[-1]
+    dims = sorted(last.robustness["dimensions"])
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.bar(["clean", *dims], [100 * last.metrics["mean_success_rate"]]
+           + [100 * last.robustness["dimensions"][d]["mean_success_rate"] for d in dims])
+    ax.set(ylabel=f"success % (round {last.round})", ylim=(0, 100))
+    ax.tick_params(axis="x", rotation=30)
+    fig.tight_layout()
+    fig.savefig(out / PLOTS[1], metadata={"Software": None})
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(4, 4))
+    ax.plot([-1, 0], [-1, 0], color="grey", lw=1)
+    for r in rounds:
+        if r.calibration:
+            filled = [b for b in r.calibration if b["count"]]
+            ax.plot([b["mean_value"] for b in filled], [b["mean_return"] for b in filled], marker="o",
+                    label=f"round {r.round}")
+    ax.set(xlabel="predicted V (bin mean)", ylabel="realised normalised return", xlim=(-1, 0), ylim=(-1, 0))
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / PLOTS[2], metadata={"Software": None})
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+    for name, ax in zip(("fm", "local", "mh"), axes):
+        for r in rounds:
+            ax.plot(r.train_log["step"], r.train_log[name], label=f"round {r.round}")
+        ax.set(title={"fm": "L_FM", "local": "L_local", "mh": "L_MH"}[name], xlabel="update", yscale="log")
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(out / PLOTS[3], metadata={"Software": None})
+    plt.close(fig)
+
+
+def render_report(rounds: list[RoundResults], tasks: list[str], efficiency: dict, pipeline: dict) -> str:
+    last = rounds[-1]
+    media = "\n".join(f"![{Path(p).stem}]({p})" for p in last.media) or "_No GIFs (evaluate.gifs_per_task = 0)._"
+    return f"""# PAVE run report
+
+Tasks: {", ".join(tasks)}. Rounds: {last.round}. Every number below is read from the artifact whose
+hash stands next to it (`pave-stage show data/...` prints its lineage). Params config: {pipeline['params']}.
+
+## Held-out success per round (Table 7 shape)
+
+Positive condition unless `evaluate.condition` says otherwise ({pipeline['condition']} here); ± is the
+binomial standard error over the episodes of that task.
+
+{success_table(rounds, tasks)}
+
+![success per round]({PLOTS[0]})
+
+## Robustness suite per dimension (Table 3 shape)
+
+{robustness_table(rounds)}
+
+![robustness]({PLOTS[1]})
+
+## Critic calibration
+
+Predicted V against the realised normalised return, weighted over bins (in-sample unless
+`critic.cross_fit_folds` >= 2).
+
+{calibration_table(rounds)}
+
+![calibration]({PLOTS[2]})
+
+## Labels per round
+
+{label_table(rounds)}
+
+## Actor training (final logged losses)
+
+{loss_table(rounds)}
+
+![losses]({PLOTS[3]})
+
+## Online efficiency of the round-{last.round} actor (Table 5 shape)
+
+Batch 1, one torch thread, {efficiency['calls']} timed calls on a held-out observation, measured when this
+report was written (a timing, so it varies from run to run); peak RSS of a process that only loads the
+policy and acts.
+
+{efficiency_table(efficiency, last.hashes['actor'])}
+
+## Rollouts (round {last.round}, held-out)
+
+{media}
+"""

@@ -1,0 +1,96 @@
+"""report: data/report/report.md and its plots, from the artifacts of rounds 0..rounds (success,
+robustness, critic calibration, labels, training logs), plus the last actor's online efficiency.
+
+dvc.yaml gives it the last round's outputs as deps; earlier rounds are read through the same
+layout and checked against the last round's lineage (the success history chains every eval)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.efficiency import measure_online_efficiency
+from pave_core.episodes.manifest import read_manifest
+from pave_core.episodes.mcap_episode import read_episode
+from pave_core.labels import LABELS_FILE
+from pave_core.report import RoundResults, render_report, write_plots
+from pave_core.sim.env import Observation
+from pave_core.train.critic import CALIBRATION_FILE
+from stages.actor import TRAIN_LOG_FILE
+from stages.common import DATA_ROOT, StageError, artifact_dir, stage_params
+from stages.evaluate import METRICS_FILE, SUCCESS_FILE
+from stages.robustness import ROBUSTNESS_FILE
+
+READS = ("rounds", "sim", "evaluate", "report")
+REPORT_FILE = "report.md"
+
+
+def _json(path: Path) -> dict | list:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing; run the pipeline up to this round first (`dvc repro`)")
+    return json.loads(path.read_text())
+
+
+def load_round(round: int, data_root: Path) -> RoundResults:
+    metrics = _json(data_root / f"r{round}" / METRICS_FILE)
+    evaluation = open_artifact(artifact_dir("eval", round, data_root), kind="collection")
+    if evaluation.hash != metrics["artifact"]:
+        raise StageError(f"{data_root / f'r{round}' / METRICS_FILE}: written for another eval artifact "
+                         f"than {evaluation.path} holds; rerun `pave-stage evaluate --round {round}`")
+    actor = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
+    media = open_artifact(artifact_dir("media", round, data_root), kind="media")
+    results = RoundResults(
+        round=round, metrics=metrics, robustness=_json(data_root / f"r{round}" / ROBUSTNESS_FILE),
+        train_log=pl.read_parquet(actor.file(TRAIN_LOG_FILE)),
+        hashes={"eval": evaluation.hash, "actor": actor.hash, "media": media.hash},
+        media=sorted(str(Path("..") / f"r{round}" / "media" / name) for name in media.files if name.endswith(".gif")))
+    if round >= 1:
+        critic = open_artifact(artifact_dir("critic", round, data_root), kind="critic")
+        labels = open_artifact(artifact_dir("labels", round, data_root), kind="labels")
+        results.calibration = json.loads(critic.file(CALIBRATION_FILE).read_text())
+        results.labels = pl.read_parquet(labels.file(LABELS_FILE))
+        results.hashes |= {"critic": critic.hash, "labels": labels.hash}
+    return results
+
+
+def first_observation(round: int, data_root: Path) -> tuple[Observation, str]:
+    """The first held-out observation of the round's evaluation, as the policy saw it."""
+    evaluation = open_artifact(artifact_dir("eval", round, data_root), kind="collection")
+    row = read_manifest(evaluation, "heldout").sort("episode_id").row(0, named=True)
+    episode = read_episode(evaluation.path / row["file"])
+    proprio = episode.proprio[0].astype(np.float64)
+    observation = Observation(agentview=episode.images["global"][0], wrist=episode.images["wrist"][0],
+                              eef_pos=proprio[:3], eef_quat=proprio[3:7], gripper_qpos=proprio[7:9],
+                              object_pos=episode.object_pos[0].astype(np.float64))
+    return observation, row["instruction"]
+
+
+def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+    params, chash = stage_params(params_file, READS)
+    dest = data_root / "report"
+    rounds = [load_round(r, data_root) for r in range(params.rounds + 1)]
+    history = _json(data_root / f"r{params.rounds}" / SUCCESS_FILE)
+    if [h["mean"] for h in history] != [r.metrics["mean_success_rate"] for r in rounds]:
+        raise StageError(f"{data_root / f'r{params.rounds}' / SUCCESS_FILE}: its success history does not match "
+                         "the rounds' metrics.json; rerun `dvc repro`")
+    last = rounds[-1]
+    observation, instruction = first_observation(last.round, data_root)
+    efficiency = measure_online_efficiency(artifact_dir("actor", last.round, data_root), observation, instruction,
+                                           calls=params.report.latency_calls)
+    if dest.exists():  # a report is a leaf nothing reads back: replace it (dvc repro removes it itself)
+        shutil.rmtree(dest)
+    inputs = [open_artifact(artifact_dir(kind, r.round, data_root)) for r in rounds for kind in ("eval", "actor")]
+    with ArtifactWriter(dest, kind="report", stage="report", round=last.round, config_hash=chash,
+                        inputs=inputs) as tmp:
+        write_plots(rounds, list(params.sim.tasks), tmp)
+        (tmp / "efficiency.json").write_text(json.dumps(efficiency, indent=2, sort_keys=True) + "\n")
+        (tmp / REPORT_FILE).write_text(render_report(
+            rounds, list(params.sim.tasks), efficiency,
+            {"params": f"`{chash[:12]}`", "condition": params.evaluate.condition}))
+    print(dest / REPORT_FILE)
+    return dest
