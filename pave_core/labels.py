@@ -83,9 +83,12 @@ def advantage_table(frames: pa.Table, values: np.ndarray, task_horizon: dict[str
 
 
 def label_table(advantages: pa.Table, action_source: list[str], top_fraction: float,
-                demo_rows: pa.Table | None = None) -> tuple[pa.Table, list[str]]:
+                demo_rows: pa.Table | None = None, unlabelled: bool = False) -> tuple[pa.Table, list[str]]:
     """Labels of the pool's chunks (top ``top_fraction`` of eligible chunks per task positive, the
-    rest negative, ineligible null), then the expert demonstrations (all positive).
+    rest negative, ineligible null = not trained on), then the expert demonstrations (all positive).
+
+    ``unlabelled`` is the paper's unlabelled multi-round BC control (Table 8): the same chunks
+    train, but every one of them, demonstrations included, under the ``"null"`` condition.
 
     A task without any eligible chunk is not an error of the whole round: its rows get null labels
     and a warning is returned, for the caller to record in the artifact."""
@@ -101,6 +104,8 @@ def label_table(advantages: pa.Table, action_source: list[str], top_fraction: fl
             labels[rows] = label_chunks(tasks[rows], advantage[rows], eligible[rows], source[rows], top_fraction)
         except NoEligibleChunksError as err:
             warnings.append(f"{err}: its {int(rows.sum())} pooled steps are left unlabelled (null)")
+    if unlabelled:
+        labels[labels != None] = "null"  # noqa: E711  (elementwise on an object array)
     table = pa.table({
         "episode_id": advantages["episode_id"], "task": advantages["task"], "t": advantages["t"],
         "advantage": advantages["advantage"], "label": pa.array(labels.tolist(), pa.string()),
@@ -109,7 +114,7 @@ def label_table(advantages: pa.Table, action_source: list[str], top_fraction: fl
         experts = pa.table({
             "episode_id": demo_rows["episode_id"], "task": demo_rows["task"], "t": demo_rows["t"],
             "advantage": pa.nulls(demo_rows.num_rows, pa.float64()),
-            "label": pa.array(["positive"] * demo_rows.num_rows, pa.string()),
+            "label": pa.array(["null" if unlabelled else "positive"] * demo_rows.num_rows, pa.string()),
             "source": pa.array(["expert"] * demo_rows.num_rows, pa.string())}, schema=LABELS_SCHEMA)
         table = pa.concat_tables([table, experts])
     return table, warnings

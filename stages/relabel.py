@@ -32,7 +32,8 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     demo_frames = pq.read_table(demos.file(FRAMES_FILE))
     experts = demo_frames.filter(pc.and_(pc.equal(demo_frames["action_source"], "expert"),
                                          pc.equal(demo_frames["outcome"], "success")))
-    labels, warnings = label_table(table, frames["action_source"].to_pylist(), params.relabel.top_fraction, experts)
+    labels, warnings = label_table(table, frames["action_source"].to_pylist(), params.relabel.top_fraction, experts,
+                                   unlabelled=params.relabel.unlabelled)
     for warning in warnings:
         print(f"warning: {warning}")
     with ArtifactWriter(dest, kind="labels", stage="relabel", round=round, config_hash=chash,

@@ -63,6 +63,9 @@ def test_labels_top_fraction_per_task_experts_and_warning():
     assert rows[-1] == {"episode_id": "demo", "task": "Lift", "t": 0, "advantage": None, "label": "positive",
                         "source": "expert"}
     assert warnings == []
+    # the unlabelled BC control trains the same chunks, all under the null condition
+    unlabelled, _ = label_table(table, ["policy"] * table.num_rows, 0.3, experts, unlabelled=True)
+    assert [r["label"] for r in unlabelled.to_pylist()] == [None if r["label"] is None else "null" for r in rows]
     only_short = advantage_table(_frames(EPISODES[2:3]), np.array([-0.1]), M, n_step=2, chunk=2)
     labels, warnings = label_table(only_short, ["policy"], 0.3)
     assert labels["label"].to_pylist() == [None] and "Lift" in warnings[0]

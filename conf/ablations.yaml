@@ -1,0 +1,60 @@
+# The paper's ablations and baselines as `dvc exp run -S` settings; scripts/ablations.py queues
+# them (one experiment per entry and seed) and tabulates them from `dvc exp show --json`.
+# Every experiment runs the pipeline (or the stage given with --target); `rows` says which of its
+# evaluations answers which table row: base = data/r0/metrics.json (the base actor, no
+# evolution), last = data/r<rounds>/metrics.json (after the ACP evolution rounds).
+core:
+  - name: full
+    set: []
+    rows:
+      base: "FM + local + MH, no ACP (Table 11)"
+      last: "PAVE: FM + local + MH + ACP (Table 11)"
+  - name: fm-only
+    set: [actor.lambda_local=0, actor.lambda_mh=0]
+    rows:
+      base: "FM only: pi0.5-style direct actor (Table 11)"
+      last: "FM + ACP without predictive targets: RECAP-style (Table 11)"
+  - name: fm-local
+    set: [actor.lambda_mh=0]
+    rows:
+      base: "FM + local: JEPA-WAM-style (Table 11)"
+      last: "FM + local + ACP (Table 11)"
+  - name: blind
+    set: [actor.use_vision=false]
+    rows:
+      base: "blind control: proprio only, same budget"
+      last: "blind control + ACP"
+extended:
+  - name: fm-mh
+    set: [actor.lambda_local=0]
+    rows:
+      base: "FM + MH (Table 11)"
+  - name: anchors-1
+    set: ["targets.fractions=[1.0]"]
+    rows: {last: "K = 1 {1.00} (Table 10)"}
+  - name: anchors-2
+    set: ["targets.fractions=[0.5,1.0]"]
+    rows: {last: "K = 2 {0.50, 1.00} (Table 10)"}
+  - name: anchors-3
+    set: ["targets.fractions=[0.3333,0.6667,1.0]"]
+    rows: {last: "K = 3 {0.33, 0.67, 1.00} (Table 10)"}
+  - name: anchors-6
+    set: ["targets.fractions=[0.1667,0.3333,0.5,0.6667,0.8333,1.0]"]
+    rows: {last: "K = 6 uniform (Table 10)"}
+  - name: anchors-8
+    set: ["targets.fractions=[0.125,0.25,0.375,0.5,0.625,0.75,0.875,1.0]"]
+    rows: {last: "K = 8 uniform (Table 10)"}
+  - name: critic-scalar
+    set: [critic.kind=scalar]
+    rows: {last: "scalar-regression critic (Table 12)"}
+  - name: test-null
+    set: ["evaluate.condition='null'"]
+    rows:
+      base: "no evolution, expert only, test null (Table 8)"
+      last: "ACP training, test null (Table 8)"
+  - name: test-negative
+    set: [evaluate.condition=negative]
+    rows: {last: "ACP training, test negative (Table 8)"}
+  - name: unlabelled-bc
+    set: [relabel.unlabelled=true, "evaluate.condition='null'"]
+    rows: {last: "unlabelled multi-round BC, test null (Table 8)"}

@@ -1,0 +1,43 @@
+"""The ablation queue's commands and the table built from a real `dvc exp show --json` (DVC 3.67)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pave_core.config import compose_params_yaml, parse_params
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("ablations", ROOT / "scripts" / "ablations.py")
+ablations = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(ablations)
+
+
+def test_every_ablation_setting_composes_into_valid_params():
+    for entry in ablations.load_ablations("all"):
+        parse_params(yaml.safe_load(compose_params_yaml(ROOT / "conf", entry["set"])), entry["name"])
+
+
+def test_queue_commands_name_the_experiment_and_seed_every_trained_part():
+    entry = {"name": "fm-only", "set": ["actor.lambda_local=0"], "rows": {"base": "FM only"}}
+    (command,) = ablations.queue_commands([entry], [2], ["evaluate_base"])
+    assert command == ["dvc", "exp", "run", "--queue", "-n", "fm-only-s2", "-S", "actor.lambda_local=0",
+                       "-S", "actor.seed=2", "-S", "critic.seed=2", "-S", "collect_rollouts.seed=2", "evaluate_base"]
+
+
+def test_tabulate_means_and_standard_deviations_over_seeds():
+    shown = json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
+    entry = {"name": "e", "set": [], "rows": {"base": "base row", "last": "last row"}}
+    table = ablations.tabulate([entry, {"name": "missing", "set": [], "rows": {"base": "x"}}], shown, [1, 2])
+    lines = table.splitlines()
+    # experiments e-s1, e-s2: r0 mean 0.1 and 0.2, r1 (rounds = 1) 0.7 and 0.7
+    assert lines[2] == "| base row | e (base) | 2 | 15.0 ± 7.1 | 15.0 ± 7.1 |"
+    assert lines[3] == "| last row | e (last) | 2 | 70.0 ± 0.0 | 70.0 ± 0.0 |"
+    assert lines[4].startswith("| x | missing (base) | 0 |")
+
+
+def test_unknown_set_is_refused():
+    with pytest.raises(SystemExit, match="no ablation set 'nope'"):
+        ablations.load_ablations("nope")
