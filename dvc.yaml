@@ -87,6 +87,7 @@ stages:
       - stages/collect.py
       - stages/common.py
       - pave_core/evaluation.py
+      - pave_core/media.py
       - pave_core/policy.py
       - pave_core/normalizer.py
       - pave_core/collect.py
@@ -100,6 +101,7 @@ stages:
       - evaluate
     outs:
       - data/r0/eval
+      - data/r0/media
     metrics:
       - data/r0/metrics.json:
           cache: false
@@ -108,6 +110,34 @@ stages:
           cache: false
           x: round
           y: mean
+
+  robustness_base:
+    cmd: pave-stage robustness --round 0
+    deps:
+      - data/r0/actor
+      - stages/robustness.py
+      - stages/evaluate.py
+      - stages/collect.py
+      - stages/common.py
+      - pave_core/evaluation.py
+      - pave_core/media.py
+      - pave_core/policy.py
+      - pave_core/normalizer.py
+      - pave_core/collect.py
+      - pave_core/models
+      - pave_core/sim
+      - pave_core/artifacts.py
+      - pave_core/config.py
+      - pave_core/episodes
+    params:
+      - sim
+      - evaluate
+      - robustness
+    outs:
+      - data/r0/robustness
+    metrics:
+      - data/r0/robustness.json:
+          cache: false
 
   collect:
     foreach: ${round_ids}
@@ -296,6 +326,7 @@ stages:
         - stages/collect.py
         - stages/common.py
         - pave_core/evaluation.py
+        - pave_core/media.py
         - pave_core/policy.py
         - pave_core/normalizer.py
         - pave_core/collect.py
@@ -309,6 +340,7 @@ stages:
         - evaluate
       outs:
         - data/r${key}/eval
+        - data/r${key}/media
       metrics:
         - data/r${key}/metrics.json:
             cache: false
@@ -317,6 +349,82 @@ stages:
             cache: false
             x: round
             y: mean
+
+  robustness:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage robustness --round ${key}
+      deps:
+        - data/r${key}/actor
+        - stages/robustness.py
+        - stages/evaluate.py
+        - stages/collect.py
+        - stages/common.py
+        - pave_core/evaluation.py
+        - pave_core/media.py
+        - pave_core/policy.py
+        - pave_core/normalizer.py
+        - pave_core/collect.py
+        - pave_core/models
+        - pave_core/sim
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+      params:
+        - sim
+        - evaluate
+        - robustness
+      outs:
+        - data/r${key}/robustness
+      metrics:
+        - data/r${key}/robustness.json:
+            cache: false
+
+  # The report of the last round: its deps are the last round's outputs only, so lowering
+  # `rounds` reruns the report and nothing else (earlier rounds are read through the layout).
+  report:
+    cmd: pave-stage report
+    deps:
+      - data/r${rounds}/eval
+      - data/r${rounds}/media
+      - data/r${rounds}/actor
+      - data/r${rounds}/critic
+      - data/r${rounds}/labels
+      - data/r${rounds}/robustness
+      - data/r${rounds}/metrics.json
+      - data/r${rounds}/robustness.json
+      - data/r${rounds}/success.json
+      - stages/report.py
+      - stages/robustness.py
+      - stages/evaluate.py
+      - stages/actor.py
+      - stages/collect.py
+      - stages/common.py
+      - pave_core/report.py
+      - pave_core/efficiency.py
+      - pave_core/evaluation.py
+      - pave_core/media.py
+      - pave_core/labels.py
+      - pave_core/values.py
+      - pave_core/policy.py
+      - pave_core/train
+      - pave_core/normalizer.py
+      - pave_core/features.py
+      - pave_core/targets.py
+      - pave_core/collect.py
+      - pave_core/models
+      - pave_core/sim
+      - pave_core/artifacts.py
+      - pave_core/config.py
+      - pave_core/episodes
+    params:
+      - rounds
+      - sim
+      - evaluate
+      - report
+    outs:
+      - data/report:
+          cache: false
 
 # Top-level plots read files inside artifacts (no output of their own): the last round's success
 # curve over rounds and its critic's calibration (predicted V against realised return, by bins).

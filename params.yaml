@@ -49,6 +49,21 @@ evaluate:
   condition: positive
   seed: 0
   workers: 2
+  gifs_per_task: 2
+robustness:
+  dimensions:
+  - camera
+  - robot_init
+  - language
+  - lighting
+  - background
+  - sensor_noise
+  - object_layout
+  episodes_per_task: 10
+  strength: 1.0
+  seed: 0
+report:
+  latency_calls: 50
 collect_rollouts:
   episodes_per_task: 16
   execute_steps: 8
@@ -66,5 +81,6 @@ advantages:
   n_step: 20
 relabel:
   top_fraction: 0.3
+  unlabelled: false
 evolve:
   demo_share: 0.75

@@ -74,6 +74,22 @@ evaluate:
   condition: positive
   seed: 0
   workers: 2
+  # Held-out episodes per task saved as GIF (both views side by side) in data/r<R>/media.
+  gifs_per_task: 2
+
+robustness:
+  # The seven LIBERO-Plus dimensions (pave_core/sim/perturbations.py), each a seeded perturbation
+  # of the first held-out episodes, at evaluation only. [] skips the suite.
+  dimensions: [camera, robot_init, language, lighting, background, sensor_noise, object_layout]
+  # Per task and dimension (7 x 3 x 10 = 210 episodes per round: about 1.4 evaluations).
+  episodes_per_task: 10
+  # Multiplies every magnitude (1.0 = the defaults documented in perturbations.py).
+  strength: 1.0
+  seed: 0
+
+report:
+  # Timed batch-1 policy calls for the online-efficiency table (the paper's Table 5).
+  latency_calls: 50
 
 collect_rollouts:
   # New evolution-split episodes per task and round, with the previous round's actor (positive
@@ -103,6 +119,9 @@ advantages:
 relabel:
   # Share of each task's eligible chunks labelled positive (paper: top 30%).
   top_fraction: 0.3
+  # true: the unlabelled multi-round BC control of Table 8 (same chunks, all under the null
+  # condition; evaluate it with evaluate.condition=null).
+  unlabelled: false
 
 evolve:
   # Share of every actor batch drawn from demonstrations in rounds >= 1 (paper: 3:1 = 0.75).

@@ -99,6 +99,8 @@ class AdvantageParams(_Section):
 class RelabelParams(_Section):
     top_fraction: float = Field(default=0.3, gt=0.0, le=1.0,
                                 description="Share of eligible chunks per task labelled positive (paper: 0.3).")
+    unlabelled: bool = Field(default=False, description=(
+        "The unlabelled multi-round BC control (Table 8): every trained chunk under the null condition."))
 
 
 class EvolveActorParams(_Section):
@@ -158,6 +160,26 @@ class EvaluateParams(_Section):
         default="positive", description="Advantage condition at test time (paper: positive).")
     seed: int = Field(default=0, description="Seed of the flow-sampling noise.")
     workers: int = Field(default=2, ge=1, le=64)
+    gifs_per_task: int = Field(default=2, ge=0, description="Held-out episodes per task saved as GIF (data/r<R>/media).")
+
+
+PerturbationDimension = Literal["camera", "robot_init", "language", "lighting", "background", "sensor_noise",
+                                "object_layout"]
+
+
+class RobustnessParams(_Section):
+    dimensions: list[PerturbationDimension] = Field(
+        default=["camera", "robot_init", "language", "lighting", "background", "sensor_noise", "object_layout"],
+        description="Perturbation dimensions evaluated (LIBERO-Plus's seven; [] skips the suite).")
+    episodes_per_task: int = Field(default=10, ge=1, description=(
+        "Held-out initial states per task and dimension: the first ones of evaluate's, so clean and "
+        "perturbed episodes are paired."))
+    strength: float = Field(default=1.0, ge=0.0, description="Multiplies every perturbation's magnitude.")
+    seed: int = Field(default=0, description="Seed of the per-episode perturbation draws.")
+
+
+class ReportParams(_Section):
+    latency_calls: int = Field(default=50, ge=1, description="Timed policy calls of the Table 5 measurement.")
 
 
 class RoundLink(_Section):
@@ -180,6 +202,8 @@ class Params(_Section):
     encode: EncodeParams = EncodeParams()
     actor: ActorParams = ActorParams()
     evaluate: EvaluateParams = EvaluateParams()
+    robustness: RobustnessParams = RobustnessParams()
+    report: ReportParams = ReportParams()
     collect_rollouts: CollectRolloutsParams = CollectRolloutsParams()
     critic: CriticParams = CriticParams()
     advantages: AdvantageParams = AdvantageParams()

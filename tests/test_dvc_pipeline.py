@@ -2,6 +2,7 @@
 
 import importlib
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -21,7 +22,8 @@ STAGES = {
     "encode": ("stages.encode", "READS"), "pool": ("stages.pool", "READS"),
     "critic": ("stages.critic", "READS"), "advantages": ("stages.advantages", "READS"),
     "relabel": ("stages.relabel", "READS"), "actor": ("stages.evolve", "READS"),
-    "evaluate": ("stages.evaluate", "READS"),
+    "evaluate": ("stages.evaluate", "READS"), "robustness_base": ("stages.robustness", "READS"),
+    "robustness": ("stages.robustness", "READS"), "report": ("stages.report", "READS"),
 }
 STAGE_MODULES = {name: module for name, (module, _) in STAGES.items()}
 
@@ -36,8 +38,9 @@ def test_every_stage_is_known_here():
 
 
 def test_only_the_rounds_schedule_drives_the_round_stages():
+    """The report alone reads `rounds` (which rounds to tabulate): lowering it reruns only the report."""
     for stage, definition in DVC_YAML["stages"].items():
-        assert "rounds" not in definition.get("do", definition).get("params", []), stage
+        assert ("rounds" in definition.get("do", definition).get("params", [])) == (stage == "report"), stage
         if "foreach" in definition:
             assert definition["foreach"] == "${round_ids}", stage
 
@@ -86,17 +89,34 @@ def test_round_schedule_follows_rounds():
         parse_params({**params, "rounds": 3}, "params.yaml")
 
 
+def _ran_stages(stdout: str) -> set[str]:
+    return set(re.findall(r"Running stage '([^']+)'", stdout))
+
+
 @pytest.mark.sim
-def test_smoke_dvc_repro_collects_then_runs_nothing_the_second_time(tmp_path):
+def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tmp_path):
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MUJOCO_GL": "egl"}
     work = tmp_path / "smoke"
-    first = subprocess.run([str(ROOT / "scripts/workspace.sh"), "smoke", str(work)], cwd=ROOT, env=env,
-                           capture_output=True, text=True, timeout=600)
-    assert first.returncode == 0, first.stdout + first.stderr
-    assert "Running stage 'collect_demo'" in first.stdout
+
+    def workspace(*overrides: str) -> subprocess.CompletedProcess:
+        run = subprocess.run([str(ROOT / "scripts/workspace.sh"), "smoke", str(work), *overrides], cwd=ROOT,
+                             env=env, capture_output=True, text=True, timeout=900)
+        assert run.returncode == 0, run.stdout + run.stderr
+        return run
+
+    first = workspace("rounds=2")
+    assert {"collect_demo", "robustness@2", "report"} <= _ran_stages(first.stdout)
+    report = (work / "data/report/report.md").read_text()
+    assert "| 2 |" in report and "## Robustness suite" in report
     manifest = (work / "data/demo/manifest.parquet").read_bytes()
-    second = subprocess.run([str(ROOT / "scripts/workspace.sh"), "smoke", str(work)], cwd=ROOT, env=env,
-                            capture_output=True, text=True, timeout=600)
-    assert second.returncode == 0, second.stdout + second.stderr
-    assert "Running stage" not in second.stdout and "didn't change, skipping" in second.stdout
+    lowered = workspace("rounds=1")
+    assert _ran_stages(lowered.stdout) == {"report"}
+    assert "Rounds: 1." in (work / "data/report/report.md").read_text()
+    again = workspace("rounds=1")
+    assert not _ran_stages(again.stdout) and "didn't change, skipping" in again.stdout
     assert (work / "data/demo/manifest.parquet").read_bytes() == manifest
+    for command in (["dvc", "metrics", "show"], ["dvc", "plots", "show", "--json"]):
+        shown = subprocess.run(command, cwd=work, env=env, capture_output=True, text=True, timeout=300)
+        assert shown.returncode == 0, shown.stdout + shown.stderr
+    metrics = subprocess.run(["dvc", "metrics", "show"], cwd=work, env=env, capture_output=True, text=True).stdout
+    assert "data/r1/robustness.json" in metrics and "data/r1/metrics.json" in metrics

@@ -3,6 +3,11 @@
 # machinery rather than the numbers (`make smoke`; the tests use it too).
 rounds: 1
 
+sim:
+  # Long enough for the scripted experts (longest of 50 demos: Lift 39, Stack 84, PickPlaceCan 213
+  # steps), short enough that the untrained smoke actors fail fast.
+  horizon: {Lift: 60, Stack: 100, PickPlaceCan: 220}
+
 collect_demo:
   episodes_per_task: 2
 
@@ -13,6 +18,14 @@ actor:
 
 evaluate:
   episodes_per_task: 1
+  gifs_per_task: 1
+
+robustness:
+  episodes_per_task: 1
+  dimensions: [camera, sensor_noise]
+
+report:
+  latency_calls: 5
 
 collect_rollouts:
   episodes_per_task: 2
