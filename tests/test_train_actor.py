@@ -12,7 +12,7 @@ from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
 from pave_core.policy import load_policy
 from pave_core.train.actor import TrainingPart, _chunks, build_training_set, train_actor
-from tests.fakes import FakeEnv, FakeEnvSpec
+from tests.fakes import FakeEnvSpec
 from tests.test_features import encoded  # noqa: F401  (fixture)
 
 
@@ -59,7 +59,7 @@ def test_policy_loads_no_offline_weights_and_acts_like_the_actor(trained):
     loaded = set(policy.actor.state_dict())
     assert not loaded & set(offline)
 
-    observation = FakeEnv(FakeEnvSpec(image_size=64)).reset(3)
+    observation = FakeEnvSpec(image_size=64).build("Lift").reset(3)
     chunk = policy.act(observation, "lift the red cube")
     assert chunk.shape == (20, 7) and np.all(np.abs(chunk) <= 1.0)
     # the same noise through the full training-time actor gives the same chunk

@@ -4,7 +4,7 @@ from mcap.reader import make_reader
 
 from pave_core.episodes.mcap_episode import (CorruptEpisodeError, EpisodeMeta, EpisodeWriter,
                                              read_episode, read_episode_meta)
-from tests.fakes import FakeEnv, FakeEnvSpec
+from tests.fakes import FakeEnvSpec
 
 
 def _meta(length, **kw):
@@ -15,7 +15,7 @@ def _meta(length, **kw):
 
 
 def _write_episode(path, steps=4):
-    env = FakeEnv(FakeEnvSpec())
+    env = FakeEnvSpec().build("Lift")
     writer = EpisodeWriter(path)
     observations = [env.reset(1)]
     writer.add_observation(observations[0])
@@ -77,7 +77,7 @@ def test_damaged_file_is_refused_naming_it(tmp_path, damage):
 
 def test_killed_writer_leaves_no_episode(tmp_path):
     writer = EpisodeWriter(tmp_path / "e.mcap")
-    writer.add_observation(FakeEnv(FakeEnvSpec()).reset(0))
+    writer.add_observation(FakeEnvSpec().build("Lift").reset(0))
     assert not (tmp_path / "e.mcap").exists()  # only the hidden temp file exists until finish()
     writer.abort()
     assert list(tmp_path.iterdir()) == []
