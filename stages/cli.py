@@ -27,7 +27,6 @@ ROUND_STAGES = {
     "advantages": (None, "advantages", "N-step advantages of every pooled step (advantages.parquet)."),
     "relabel": (None, "relabel", "Positive/negative/null labels of the pool and the demos (labels.parquet)."),
     "actor": ("actor", "evolve", "Train an actor: round 0 the base on demos; round r from the base on demos + labelled pool."),
-    "evaluate": ("evaluate", "evaluate", "Roll the round's actor out on the held-out split; writes data/r<R>/metrics.json."),
     "robustness": ("robustness", "robustness", "The round's actor under each perturbation dimension; data/r<R>/robustness.json."),
 }
 
@@ -45,6 +44,17 @@ def _round_command(name: str, base: str | None, later: str, doc: str) -> None:
 
 for _name, (_base, _later, _doc) in ROUND_STAGES.items():
     _round_command(_name, _base, _later, _doc)
+
+
+@app.command()
+@one_line_errors
+def evaluate(round: int = ROUND, params: Path = PARAMS,
+             manifest: Path = typer.Option(None, help="CSV/Parquet of (task, init_state_id) held-out states "
+                                                      "to evaluate instead of the default manifest")) -> None:
+    """Roll the round's actor out on the held-out split; writes data/r<R>/metrics.json."""
+    from stages.evaluate import run
+
+    typer.echo(run(round, params, manifest=manifest))
 
 
 @app.command()

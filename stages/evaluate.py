@@ -1,38 +1,67 @@
 """evaluate: roll an actor out on the held-out split; episodes + manifest, a few GIFs, and
-metrics.json for DVC (data/r<R>/eval, data/r<R>/media, data/r<R>/metrics.json)."""
+metrics.json for DVC (data/r<R>/eval, data/r<R>/media, data/r<R>/metrics.json).
+
+``--manifest FILE`` (CSV or Parquet with columns ``task, init_state_id``, held-out states only)
+evaluates a user's own episode list instead, into data/r<R>/eval-<name>-<hash>/ with its metrics
+beside it as metrics-<name>-<hash>.json; the DVC outputs are left alone."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from pave_core.artifacts import Artifact, ArtifactWriter, open_artifact, write_bytes_atomic
+import polars as pl
+
+from pave_core.artifacts import Artifact, ArtifactWriter, open_artifact, sha256_json, write_bytes_atomic
 from pave_core.collect import EnvSpec, EpisodeJob, collect_to_artifact
 from pave_core.config import Params
 from pave_core.episodes.manifest import read_manifest
-from pave_core.episodes.splits import init_state_ids
+from pave_core.episodes.splits import SplitIsolationError, init_state_ids, split_of
 from pave_core.evaluation import success_metrics
 from pave_core.media import write_episode_gif
 from pave_core.policy import PolicySpec
 from stages.collect import settings_for
-from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
+from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
 
 READS = ("sim", "evaluate")
 METRICS_FILE = "metrics.json"
 SUCCESS_FILE = "success.json"  # success per round so far, chained round by round, for `dvc plots`
 
 
+def held_out_jobs(tasks: list[str], episodes_per_task: int, round: int) -> list[EpisodeJob]:
+    """The first ``episodes_per_task`` held-out states of every task."""
+    return [EpisodeJob(task, state, "heldout", round) for task in tasks
+            for state in init_state_ids("heldout", episodes_per_task)]
+
+
+def manifest_jobs(path: Path, round: int, tasks: list[str]) -> list[EpisodeJob]:
+    """A user's (task, init_state_id) list, refused unless every state is a held-out one of a task
+    that params.sim runs."""
+    table = pl.read_parquet(path) if path.suffix == ".parquet" else pl.read_csv(path)
+    missing = {"task", "init_state_id"} - set(table.columns)
+    if missing:
+        raise StageError(f"{path}: needs columns task and init_state_id (missing {sorted(missing)})")
+    jobs = []
+    for row in table.select("task", "init_state_id").unique(maintain_order=True).iter_rows(named=True):
+        if row["task"] not in tasks:
+            raise StageError(f"{path}: task {row['task']!r} is not one of sim.tasks {sorted(tasks)}")
+        if split_of(int(row["init_state_id"])) != "heldout":
+            raise SplitIsolationError(f"{path}: init_state_id {row['init_state_id']} of {row['task']} is from "
+                                      f"split {split_of(int(row['init_state_id']))!r}; evaluate reads only heldout")
+        jobs.append(EpisodeJob(row["task"], int(row["init_state_id"]), "heldout", round))
+    if not jobs:
+        raise StageError(f"{path}: no episodes listed")
+    return jobs
+
+
 def held_out_rollouts(dest: Path, round: int, actor: Artifact, params: Params, chash: str,
-                      episodes_per_task: int, env: EnvSpec | None = None, stage: str = "evaluate") -> Artifact:
-    """The actor on the first ``episodes_per_task`` held-out states of every task (resumable),
-    in the plain simulator or in ``env`` (a perturbed one)."""
+                      jobs: list[EpisodeJob], env: EnvSpec | None = None, stage: str = "evaluate") -> Artifact:
+    """The actor on ``jobs`` (resumable), in the plain simulator or in ``env`` (a perturbed one)."""
     evaluation = existing_output(dest, chash, [actor])
     if evaluation is not None:
         return evaluation
     actor.verify()  # workers load the checkpoint by path: check every byte first
     ev, sim = params.evaluate, params.sim
-    jobs = [EpisodeJob(task, state, "heldout", round)
-            for task in sim.tasks for state in init_state_ids("heldout", episodes_per_task)]
     spec = PolicySpec(actor_dir=str(actor.path), policy_version=actor.meta["policy_version"],
                       execute_steps=ev.execute_steps, condition=ev.condition, seed=ev.seed)
     collect_to_artifact(dest, jobs, spec, settings_for(sim, chash, env), workers=ev.workers, stage=stage,
@@ -52,11 +81,22 @@ def write_gifs(dest: Path, evaluation: Artifact, per_task: int, round: int, chas
             write_episode_gif(evaluation.path / row["file"], tmp / f"{row['episode_id']}-{row['outcome']}.gif")
 
 
-def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
+def run(round: int, params_file: Path, data_root: Path = DATA_ROOT, manifest: Path | None = None) -> Path:
     params, chash = stage_params(params_file, READS)
-    dest = artifact_dir("eval", round, data_root)
+    jobs = manifest_jobs(manifest, round, params.sim.tasks) if manifest is not None else None
     actor = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
-    evaluation = held_out_rollouts(dest, round, actor, params, chash, params.evaluate.episodes_per_task)
+    if jobs is not None:
+        chash = sha256_json([chash, [(j.task, j.init_state_id) for j in jobs]])
+        name = f"{manifest.stem}-{chash[:8]}"
+        evaluation = held_out_rollouts(data_root / f"r{round}" / f"eval-{name}", round, actor, params, chash, jobs)
+        metrics = {**success_metrics(read_manifest(evaluation, "heldout")), "artifact": evaluation.hash}
+        out = data_root / f"r{round}" / f"metrics-{name}.json"
+        write_bytes_atomic(out, (json.dumps(metrics, indent=2, sort_keys=True) + "\n").encode())
+        print(json.dumps(metrics["success_rate"], sort_keys=True))
+        return out
+    dest = artifact_dir("eval", round, data_root)
+    jobs = held_out_jobs(params.sim.tasks, params.evaluate.episodes_per_task, round)
+    evaluation = held_out_rollouts(dest, round, actor, params, chash, jobs)
     write_gifs(artifact_dir("media", round, data_root), evaluation, params.evaluate.gifs_per_task, round, chash)
     metrics = success_metrics(read_manifest(evaluation, "heldout"))
     metrics["artifact"] = evaluation.hash

@@ -116,3 +116,16 @@ def test_a_stage_reading_another_split_refuses_to_run(tmp_path, monkeypatch):
     code, output = _run("encode", "--round", "0")
     assert code == 2 and "is from split 'heldout'; this stage reads only ['demo']" in _error_line(output)
     assert not (tmp_path / "data" / "r0").exists()
+
+
+@pytest.mark.parametrize("rows, named", [
+    ("task,init_state_id\nLift,3000001\nLift,7\n", "init_state_id 7 of Lift is from split 'demo'; evaluate reads only heldout"),
+    ("task,init_state_id\nDoor,3000001\n", "task 'Door' is not one of sim.tasks"),
+    ("task,state\nLift,3000001\n", "needs columns task and init_state_id (missing ['init_state_id'])"),
+])
+def test_evaluate_refuses_a_bad_user_manifest(workspace, rows, named):
+    (workspace / "mine.csv").write_text(rows)
+    before = _snapshot(workspace)
+    code, output = _run("evaluate", "--round", "0", "--manifest", "mine.csv")
+    assert code == 2 and named in _error_line(output)
+    assert _snapshot(workspace) == before

@@ -275,6 +275,12 @@ class SimEnv:
         success = bool(self._env._check_success())
         return StepResult(observation=self._observe(), reward=float(reward), success=success)
 
+    def observe(self) -> Observation:
+        """The current observation, re-read (after the state was changed from outside, e.g. by a
+        robustness perturbation)."""
+        self._check_open()
+        return self._observe()
+
     def success(self) -> bool:
         """Whether the task is solved in the current state."""
         return bool(self._env._check_success())

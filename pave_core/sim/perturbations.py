@@ -219,7 +219,7 @@ class PerturbedEnv:
         self.perturbation.before_reset(self.env, rng)
         observation = self.env.reset(init_state_id)
         if self.perturbation.after_reset(self.env, rng):
-            observation = self.env._observe()
+            observation = self.env.observe()
         return self.perturbation.observe(observation, rng)
 
     def step(self, action: np.ndarray) -> StepResult:
