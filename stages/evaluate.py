@@ -41,14 +41,18 @@ def manifest_jobs(path: Path, round: int, tasks: list[str]) -> list[EpisodeJob]:
     missing = {"task", "init_state_id"} - set(table.columns)
     if missing:
         raise StageError(f"{path}: needs columns task and init_state_id (missing {sorted(missing)})")
+    try:
+        table = table.with_columns(pl.col("init_state_id").cast(pl.Int64, strict=True))
+    except pl.exceptions.PolarsError:
+        raise StageError(f"{path}: init_state_id must hold integers") from None
     jobs = []
     for row in table.select("task", "init_state_id").unique(maintain_order=True).iter_rows(named=True):
         if row["task"] not in tasks:
             raise StageError(f"{path}: task {row['task']!r} is not one of sim.tasks {sorted(tasks)}")
-        if split_of(int(row["init_state_id"])) != "heldout":
+        if split_of(row["init_state_id"]) != "heldout":
             raise SplitIsolationError(f"{path}: init_state_id {row['init_state_id']} of {row['task']} is from "
-                                      f"split {split_of(int(row['init_state_id']))!r}; evaluate reads only heldout")
-        jobs.append(EpisodeJob(row["task"], int(row["init_state_id"]), "heldout", round))
+                                      f"split {split_of(row['init_state_id'])!r}; evaluate reads only heldout")
+        jobs.append(EpisodeJob(row["task"], row["init_state_id"], "heldout", round))
     if not jobs:
         raise StageError(f"{path}: no episodes listed")
     return jobs
