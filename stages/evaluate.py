@@ -85,6 +85,14 @@ def write_gifs(dest: Path, evaluation: Artifact, per_task: int, round: int, chas
             write_episode_gif(evaluation.path / row["file"], tmp / f"{row['episode_id']}-{row['outcome']}.gif")
 
 
+def write_metrics(evaluation: Artifact, out: Path) -> dict:
+    """Success statistics of an evaluation, with its artifact hash, as JSON at ``out``."""
+    metrics = {**success_metrics(read_manifest(evaluation, "heldout")), "artifact": evaluation.hash}
+    write_bytes_atomic(out, (json.dumps(metrics, indent=2, sort_keys=True) + "\n").encode())
+    print(json.dumps(metrics["success_rate"], sort_keys=True))
+    return metrics
+
+
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT, manifest: Path | None = None) -> Path:
     params, chash = stage_params(params_file, READS)
     jobs = manifest_jobs(manifest, round, params.sim.tasks) if manifest is not None else None
@@ -93,21 +101,15 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT, manifest: Pa
         chash = sha256_json([chash, [(j.task, j.init_state_id) for j in jobs]])
         name = f"{manifest.stem}-{chash[:8]}"
         evaluation = held_out_rollouts(data_root / f"r{round}" / f"eval-{name}", round, actor, params, chash, jobs)
-        metrics = {**success_metrics(read_manifest(evaluation, "heldout")), "artifact": evaluation.hash}
         out = data_root / f"r{round}" / f"metrics-{name}.json"
-        write_bytes_atomic(out, (json.dumps(metrics, indent=2, sort_keys=True) + "\n").encode())
-        print(json.dumps(metrics["success_rate"], sort_keys=True))
+        write_metrics(evaluation, out)
         return out
     dest = artifact_dir("eval", round, data_root)
     jobs = held_out_jobs(params.sim.tasks, params.evaluate.episodes_per_task, round)
     evaluation = held_out_rollouts(dest, round, actor, params, chash, jobs)
     write_gifs(artifact_dir("media", round, data_root), evaluation, params.evaluate.gifs_per_task, round, chash)
-    metrics = success_metrics(read_manifest(evaluation, "heldout"))
-    metrics["artifact"] = evaluation.hash
-    write_bytes_atomic(data_root / f"r{round}" / METRICS_FILE,
-                       (json.dumps(metrics, indent=2, sort_keys=True) + "\n").encode())
+    metrics = write_metrics(evaluation, data_root / f"r{round}" / METRICS_FILE)
     history = json.loads((data_root / f"r{round - 1}" / SUCCESS_FILE).read_text()) if round > 0 else []
     history.append({"round": round, "mean": metrics["mean_success_rate"], **metrics["success_rate"]})
     write_bytes_atomic(data_root / f"r{round}" / SUCCESS_FILE, (json.dumps(history, indent=2) + "\n").encode())
-    print(json.dumps(metrics["success_rate"], sort_keys=True))
     return dest

@@ -2,7 +2,8 @@
 robustness, critic calibration, labels, training logs), plus the last actor's online efficiency.
 
 dvc.yaml gives it the last round's outputs as deps; earlier rounds are read through the same
-layout and checked against the last round's lineage (the success history chains every eval)."""
+layout, and each round's metrics.json must name the eval artifact beside it and agree with the
+last round's success history (which every evaluation chains)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.artifacts import Artifact, ArtifactWriter, open_artifact
 from pave_core.efficiency import measure_online_efficiency
 from pave_core.episodes.manifest import read_manifest
 from pave_core.episodes.mcap_episode import read_episode
@@ -36,7 +37,8 @@ def _json(path: Path) -> dict | list:
     return json.loads(path.read_text())
 
 
-def load_round(round: int, data_root: Path) -> RoundResults:
+def load_round(round: int, data_root: Path) -> tuple[RoundResults, list[Artifact]]:
+    """The round's results, and its eval and actor artifacts (the report's recorded inputs)."""
     metrics = _json(data_root / f"r{round}" / METRICS_FILE)
     evaluation = open_artifact(artifact_dir("eval", round, data_root), kind="collection")
     if evaluation.hash != metrics["artifact"]:
@@ -55,12 +57,11 @@ def load_round(round: int, data_root: Path) -> RoundResults:
         results.calibration = json.loads(critic.file(CALIBRATION_FILE).read_text())
         results.labels = pl.read_parquet(labels.file(LABELS_FILE))
         results.hashes |= {"critic": critic.hash, "labels": labels.hash}
-    return results
+    return results, [evaluation, actor]
 
 
-def first_observation(round: int, data_root: Path) -> tuple[Observation, str]:
-    """The first held-out observation of the round's evaluation, as the policy saw it."""
-    evaluation = open_artifact(artifact_dir("eval", round, data_root), kind="collection")
+def first_observation(evaluation: Artifact) -> tuple[Observation, str]:
+    """The first held-out observation of an evaluation, as the policy saw it."""
     row = read_manifest(evaluation, "heldout").sort("episode_id").row(0, named=True)
     episode = read_episode(evaluation.path / row["file"])
     proprio = episode.proprio[0].astype(np.float64)
@@ -73,18 +74,20 @@ def first_observation(round: int, data_root: Path) -> tuple[Observation, str]:
 def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = data_root / "report"
-    rounds = [load_round(r, data_root) for r in range(params.rounds + 1)]
+    loaded = [load_round(r, data_root) for r in range(params.rounds + 1)]
+    rounds = [results for results, _ in loaded]
+    inputs = [artifact for _, artifacts in loaded for artifact in artifacts]
     history = _json(data_root / f"r{params.rounds}" / SUCCESS_FILE)
     if [h["mean"] for h in history] != [r.metrics["mean_success_rate"] for r in rounds]:
         raise StageError(f"{data_root / f'r{params.rounds}' / SUCCESS_FILE}: its success history does not match "
                          "the rounds' metrics.json; rerun `dvc repro`")
     last = rounds[-1]
-    observation, instruction = first_observation(last.round, data_root)
-    efficiency = measure_online_efficiency(artifact_dir("actor", last.round, data_root), observation, instruction,
+    last_eval, last_actor = loaded[-1][1]
+    observation, instruction = first_observation(last_eval)
+    efficiency = measure_online_efficiency(last_actor.path, observation, instruction,
                                            calls=params.report.latency_calls)
     if dest.exists():  # a report is a leaf nothing reads back: replace it (dvc repro removes it itself)
         shutil.rmtree(dest)
-    inputs = [open_artifact(artifact_dir(kind, r.round, data_root)) for r in rounds for kind in ("eval", "actor")]
     with ArtifactWriter(dest, kind="report", stage="report", round=last.round, config_hash=chash,
                         inputs=inputs) as tmp:
         write_plots(rounds, list(params.sim.tasks), tmp)

@@ -123,7 +123,7 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
                 "instructions": [i for i, k in zip(frames["instruction"].to_pylist(), keep) if k],
                 "tasks": np.asarray(frames["task"].to_pylist())[keep],
                 "conditions": [c for c in conditions if c is not None], "group": part.group,
-                "share": part.share, "count": int(keep.sum())})
+                "share": part.share})
         target_offset += len(part.features.targets)
     if not pieces:
         raise ValueError("no anchor to train on (no successful demonstration?)")
