@@ -4,6 +4,8 @@
     dvc queue start -j 1                                            # run them (or: dvc exp run --run-all)
     python scripts/ablations.py tabulate --set core --out ablations.md
 
+`--profile lift` runs every experiment on a profile (conf/profile/NAME.yaml, e.g. Lift only, which
+two CPU cores can afford) and prefixes its name with the profile, so both tables can coexist.
 A seed sets every trained part's seed (actor, critic, rollout noise); the held-out manifest is
 fixed. `--target evaluate_base` queues only the base-actor stages (the `base` rows). The table
 shows mean ± sample standard deviation over the seeds found, and how many were found.
@@ -33,16 +35,18 @@ def load_ablations(name: str, path: Path = ROOT / "conf" / "ablations.yaml") -> 
     return sets[name]
 
 
-def experiment_name(ablation: dict, seed: int) -> str:
-    return f"{ablation['name']}-s{seed}"
+def experiment_name(ablation: dict, seed: int, profile: str | None = None) -> str:
+    return f"{profile + '-' if profile else ''}{ablation['name']}-s{seed}"
 
 
-def queue_commands(ablations: list[dict], seeds: list[int], targets: list[str]) -> list[list[str]]:
+def queue_commands(ablations: list[dict], seeds: list[int], targets: list[str],
+                   profile: str | None = None) -> list[list[str]]:
     commands = []
     for ablation in ablations:
         for seed in seeds:
-            settings = [*ablation["set"], *(f"{key}={seed}" for key in SEED_KEYS)]
-            commands.append(["dvc", "exp", "run", "--queue", "-n", experiment_name(ablation, seed),
+            settings = [*([f"profile={profile}"] if profile else []), *ablation["set"],
+                        *(f"{key}={seed}" for key in SEED_KEYS)]
+            commands.append(["dvc", "exp", "run", "--queue", "-n", experiment_name(ablation, seed, profile),
                              *(arg for s in settings for arg in ("-S", s)), *targets])
     return commands
 
@@ -71,14 +75,14 @@ def _mean_std(values: list[float]) -> str:
     return f"{mean:.1f} ± {std:.1f}" if len(values) > 1 else f"{mean:.1f}"
 
 
-def tabulate(ablations: list[dict], exp_show: list[dict], seeds: list[int]) -> str:
+def tabulate(ablations: list[dict], exp_show: list[dict], seeds: list[int], profile: str | None = None) -> str:
     runs = experiments(exp_show)
     tasks = sorted({t for run in runs.values() for m in run["metrics"].values() for t in m.get("success_rate", {})})
     lines = ["| row | experiment | seeds | mean % | " + " | ".join(f"{t} %" for t in tasks) + " |",
              "|" + "---|" * (4 + len(tasks))]
     for ablation in ablations:
         for kind, label in ablation["rows"].items():
-            found = [runs[n] for n in (experiment_name(ablation, s) for s in seeds) if n in runs]
+            found = [runs[n] for n in (experiment_name(ablation, s, profile) for s in seeds) if n in runs]
             found = [m for run in found if (m := run["metrics"].get(_metrics_file(kind, run["params"])))]
             if not found:
                 lines.append(f"| {label} | {ablation['name']} ({kind}) | 0 | — | " + " | ".join("—" for _ in tasks) + " |")
@@ -97,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         p = sub.add_parser(name)
         p.add_argument("--set", default="core", help="ablation set of conf/ablations.yaml (core, extended, all)")
         p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+        p.add_argument("--profile", help="conf/profile/NAME.yaml under every experiment (e.g. lift)")
     sub.choices["queue"].add_argument("--target", action="append", default=[],
                                       help="only this dvc stage and its upstream, e.g. evaluate_base")
     sub.choices["queue"].add_argument("--dry-run", action="store_true", help="print the commands only")
@@ -104,13 +109,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     ablations = load_ablations(args.set)
     if args.command == "queue":
-        for command in queue_commands(ablations, args.seeds, args.target):
+        for command in queue_commands(ablations, args.seeds, args.target, args.profile):
             print(" ".join(command))
             if not args.dry_run:
                 subprocess.run(command, check=True)
         return 0
     shown = subprocess.run(["dvc", "exp", "show", "--json"], check=True, capture_output=True, text=True).stdout
-    table = tabulate(ablations, json.loads(shown), args.seeds)
+    table = tabulate(ablations, json.loads(shown), args.seeds, args.profile)
     print(table)
     if args.out:
         args.out.write_text(table + "\n")

@@ -27,6 +27,14 @@ def test_queue_commands_name_the_experiment_and_seed_every_trained_part():
                        "-S", "actor.seed=2", "-S", "critic.seed=2", "-S", "collect_rollouts.seed=2", "evaluate_base"]
 
 
+def test_a_profile_is_composed_first_and_names_the_experiment():
+    entry = {"name": "blind", "set": ["actor.use_vision=false"], "rows": {"base": "blind"}}
+    (command,) = ablations.queue_commands([entry], [0], [], profile="lift")
+    assert command[:10] == ["dvc", "exp", "run", "--queue", "-n", "lift-blind-s0", "-S", "profile=lift",
+                            "-S", "actor.use_vision=false"]
+    assert yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=lift", *entry["set"]]))["sim"]["tasks"] == ["Lift"]
+
+
 def test_tabulate_means_and_standard_deviations_over_seeds():
     shown = json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
     entry = {"name": "e", "set": [], "rows": {"base": "base row", "last": "last row"}}
