@@ -46,6 +46,27 @@ def test_only_the_rounds_schedule_drives_the_round_stages():
 
 
 @pytest.mark.parametrize("stage", sorted(STAGES))
+def _uncached_outputs():
+    for definition in DVC_YAML["stages"].values():
+        definition = definition.get("do", definition)
+        for kind in ("outs", "metrics", "plots"):
+            for entry in definition.get(kind, []):
+                if isinstance(entry, dict) and not next(iter(entry.values())).get("cache", True):
+                    yield next(iter(entry))
+
+
+def test_uncached_outputs_reach_git_and_cached_ones_do_not():
+    """`dvc exp run` commits an experiment's `cache: false` files to git; git-ignored, they vanish
+    and `dvc exp show` finds no metrics. Cached outputs must stay ignored (DVC tracks them)."""
+    uncached = sorted({path.replace("${key}", "1") + ("/report.md" if path.endswith("report") else "")
+                       for path in _uncached_outputs()})
+    cached = ["data/demo/x.mcap", "data/r0/actor/model.safetensors", "data/r1/eval/x", "data/r2/media/x.gif"]
+    ignored = subprocess.run(["git", "check-ignore", "--no-index", *uncached, *cached], cwd=ROOT,
+                             capture_output=True, text=True).stdout.split()
+    assert uncached and not set(uncached) & set(ignored)
+    assert sorted(ignored) == sorted(cached)
+
+
 def test_stage_params_are_exactly_what_its_config_hash_reads(stage):
     module, attribute = STAGES[stage]
     reads = getattr(importlib.import_module(module), attribute)
