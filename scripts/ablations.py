@@ -75,13 +75,16 @@ def _mean_std(values: list[float]) -> str:
     return f"{mean:.1f} ± {std:.1f}" if len(values) > 1 else f"{mean:.1f}"
 
 
-def tabulate(ablations: list[dict], exp_show: list[dict], seeds: list[int], profile: str | None = None) -> str:
+def tabulate(ablations: list[dict], exp_show: list[dict], seeds: list[int], profile: str | None = None,
+             kinds: tuple[str, ...] = ("base", "last")) -> str:
     runs = experiments(exp_show)
     tasks = sorted({t for run in runs.values() for m in run["metrics"].values() for t in m.get("success_rate", {})})
     lines = ["| row | experiment | seeds | mean % | " + " | ".join(f"{t} %" for t in tasks) + " |",
              "|" + "---|" * (4 + len(tasks))]
     for ablation in ablations:
         for kind, label in ablation["rows"].items():
+            if kind not in kinds:
+                continue
             found = [runs[n] for n in (experiment_name(ablation, s, profile) for s in seeds) if n in runs]
             found = [m for run in found if (m := run["metrics"].get(_metrics_file(kind, run["params"])))]
             if not found:
@@ -105,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     sub.choices["queue"].add_argument("--target", action="append", default=[],
                                       help="only this dvc stage and its upstream, e.g. evaluate_base")
     sub.choices["queue"].add_argument("--dry-run", action="store_true", help="print the commands only")
+    sub.choices["tabulate"].add_argument("--rows", choices=("base", "last"), action="append",
+                                         help="only these rows (default: both)")
     sub.choices["tabulate"].add_argument("--out", type=Path, help="also write the Markdown table here")
     args = parser.parse_args(argv)
     ablations = load_ablations(args.set)
@@ -115,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
                 subprocess.run(command, check=True)
         return 0
     shown = subprocess.run(["dvc", "exp", "show", "--json"], check=True, capture_output=True, text=True).stdout
-    table = tabulate(ablations, json.loads(shown), args.seeds, args.profile)
+    table = tabulate(ablations, json.loads(shown), args.seeds, args.profile, tuple(args.rows or ("base", "last")))
     print(table)
     if args.out:
         args.out.write_text(table + "\n")

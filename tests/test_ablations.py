@@ -44,6 +44,7 @@ def test_tabulate_means_and_standard_deviations_over_seeds():
     assert lines[2] == "| base row | e (base) | 2 | 15.0 ± 7.1 | 15.0 ± 7.1 |"
     assert lines[3] == "| last row | e (last) | 2 | 70.0 ± 0.0 | 70.0 ± 0.0 |"
     assert lines[4].startswith("| x | missing (base) | 0 |")
+    assert ablations.tabulate([entry], shown, [1, 2], kinds=("last",)).splitlines()[2:] == [lines[3]]
 
 
 def test_unknown_set_is_refused():
