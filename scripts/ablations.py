@@ -6,6 +6,8 @@
 
 `--profile lift` runs every experiment on a profile (conf/profile/NAME.yaml, e.g. Lift only, which
 two CPU cores can afford) and prefixes its name with the profile, so both tables can coexist.
+`--only NAME...` picks entries of the set; `--setting KEY=VALUE` adds one -S to every experiment
+(e.g. `--setting rounds=1 --target evaluate@1`: one evolution round, no robustness suite).
 A seed sets every trained part's seed (actor, critic, rollout noise); the held-out manifest is
 fixed. `--target evaluate_base` queues only the base-actor stages (the `base` rows). The table
 shows mean ± sample standard deviation over the seeds found, and how many were found.
@@ -26,13 +28,17 @@ ROOT = Path(__file__).resolve().parents[1]
 SEED_KEYS = ("actor.seed", "critic.seed", "collect_rollouts.seed")
 
 
-def load_ablations(name: str, path: Path = ROOT / "conf" / "ablations.yaml") -> list[dict]:
+def load_ablations(name: str, only: list[str] | None = None, path: Path = ROOT / "conf" / "ablations.yaml") -> list[dict]:
     sets = yaml.safe_load(path.read_text())
-    if name == "all":
-        return [entry for entries in sets.values() for entry in entries]
-    if name not in sets:
+    if name != "all" and name not in sets:
         raise SystemExit(f"error: {path}: no ablation set {name!r} (known: {', '.join(sets)}, all)")
-    return sets[name]
+    entries = [entry for entries in sets.values() for entry in entries] if name == "all" else sets[name]
+    if only:
+        unknown = sorted(set(only) - {entry["name"] for entry in entries})
+        if unknown:
+            raise SystemExit(f"error: {path}: set {name!r} has no ablation named {', '.join(unknown)}")
+        entries = [entry for entry in entries if entry["name"] in only]
+    return entries
 
 
 def experiment_name(ablation: dict, seed: int, profile: str | None = None) -> str:
@@ -40,11 +46,11 @@ def experiment_name(ablation: dict, seed: int, profile: str | None = None) -> st
 
 
 def queue_commands(ablations: list[dict], seeds: list[int], targets: list[str],
-                   profile: str | None = None) -> list[list[str]]:
+                   profile: str | None = None, common: list[str] = ()) -> list[list[str]]:
     commands = []
     for ablation in ablations:
         for seed in seeds:
-            settings = [*([f"profile={profile}"] if profile else []), *ablation["set"],
+            settings = [*([f"profile={profile}"] if profile else []), *common, *ablation["set"],
                         *(f"{key}={seed}" for key in SEED_KEYS)]
             commands.append(["dvc", "exp", "run", "--queue", "-n", experiment_name(ablation, seed, profile),
                              *(arg for s in settings for arg in ("-S", s)), *targets])
@@ -105,16 +111,19 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--set", default="core", help="ablation set of conf/ablations.yaml (core, extended, all)")
         p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
         p.add_argument("--profile", help="conf/profile/NAME.yaml under every experiment (e.g. lift)")
+        p.add_argument("--only", nargs="+", metavar="NAME", help="only these ablations of the set")
     sub.choices["queue"].add_argument("--target", action="append", default=[],
                                       help="only this dvc stage and its upstream, e.g. evaluate_base")
+    sub.choices["queue"].add_argument("--setting", action="append", default=[], metavar="KEY=VALUE",
+                                      help="one more -S for every experiment, e.g. rounds=1")
     sub.choices["queue"].add_argument("--dry-run", action="store_true", help="print the commands only")
     sub.choices["tabulate"].add_argument("--rows", choices=("base", "last"), action="append",
                                          help="only these rows (default: both)")
     sub.choices["tabulate"].add_argument("--out", type=Path, help="also write the Markdown table here")
     args = parser.parse_args(argv)
-    ablations = load_ablations(args.set)
+    ablations = load_ablations(args.set, args.only)
     if args.command == "queue":
-        for command in queue_commands(ablations, args.seeds, args.target, args.profile):
+        for command in queue_commands(ablations, args.seeds, args.target, args.profile, args.setting):
             print(" ".join(command))
             if not args.dry_run:
                 subprocess.run(command, check=True)

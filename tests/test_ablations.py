@@ -50,3 +50,15 @@ def test_tabulate_means_and_standard_deviations_over_seeds():
 def test_unknown_set_is_refused():
     with pytest.raises(SystemExit, match="no ablation set 'nope'"):
         ablations.load_ablations("nope")
+
+
+def test_only_picks_named_ablations_and_refuses_unknown_names():
+    assert [e["name"] for e in ablations.load_ablations("all", ["unlabelled-bc", "full"])] == ["full", "unlabelled-bc"]
+    with pytest.raises(SystemExit, match="set 'core' has no ablation named unlabelled-bc"):
+        ablations.load_ablations("core", ["full", "unlabelled-bc"])
+
+
+def test_common_settings_come_before_the_ablation_own():
+    entry = {"name": "full", "set": ["actor.lambda_mh=0"], "rows": {"last": "x"}}
+    (command,) = ablations.queue_commands([entry], [0], ["evaluate@1"], common=["rounds=1"])
+    assert command[6:10] == ["-S", "rounds=1", "-S", "actor.lambda_mh=0"] and command[-1] == "evaluate@1"
