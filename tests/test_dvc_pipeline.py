@@ -45,7 +45,6 @@ def test_only_the_rounds_schedule_drives_the_round_stages():
             assert definition["foreach"] == "${round_ids}", stage
 
 
-@pytest.mark.parametrize("stage", sorted(STAGES))
 def _uncached_outputs():
     for definition in DVC_YAML["stages"].values():
         definition = definition.get("do", definition)
@@ -67,6 +66,7 @@ def test_uncached_outputs_reach_git_and_cached_ones_do_not():
     assert sorted(ignored) == sorted(cached)
 
 
+@pytest.mark.parametrize("stage", sorted(STAGES))
 def test_stage_params_are_exactly_what_its_config_hash_reads(stage):
     module, attribute = STAGES[stage]
     reads = getattr(importlib.import_module(module), attribute)
