@@ -42,6 +42,9 @@ actor:
   warmup_steps: 200
   label_dropout: 0.3
   seed: 0
+  action_expert_layers: null
+  action_expert_width: null
+  lora_rank: null
   log_every: 50
 evaluate:
   episodes_per_task: 50

@@ -63,6 +63,11 @@ actor:
   # Probability a labelled condition is dropped to null (paper: 0.3).
   label_dropout: 0.3
   seed: 0
+  # Capacity checks (README, "Measured"); null keeps the model preset's size. DiT depth, DiT width
+  # (one head per 32 channels), and the Qwen LoRA rank (alpha = 2 x rank).
+  action_expert_layers: null
+  action_expert_width: null
+  lora_rank: null
   log_every: 50
 
 evaluate:

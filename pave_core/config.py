@@ -149,6 +149,11 @@ class ActorParams(_Section):
     label_dropout: float = Field(default=0.3, ge=0.0, le=1.0,
                                  description="Probability a labelled condition is dropped to null (sec. 3.3).")
     seed: int = Field(default=0, description="Seed of trainable-weight init, sampling and flow noise.")
+    # Capacity checks (README, "Measured"): None keeps the model preset's size.
+    action_expert_layers: int | None = Field(default=None, ge=1, description="DiT depth (tiny 3, paper 16).")
+    action_expert_width: int | None = Field(default=None, ge=32, multiple_of=32, description=(
+        "DiT width, one head per 32 channels (tiny 128, paper 1152)."))
+    lora_rank: int | None = Field(default=None, ge=1, description="Qwen LoRA rank, alpha = 2 x rank (tiny 8, paper 32).")
     log_every: int = Field(default=50, ge=1, description="Steps between train_log.parquet rows.")
 
 

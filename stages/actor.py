@@ -33,7 +33,8 @@ def actor_config(params: Params, demos: Artifact) -> ActorConfig:
         params.model.preset, encoder_path=params.model.encoder_path, backbone_path=params.model.backbone_path,
         local_offset=demos.meta["local_offset"], fractions=tuple(demos.meta["fractions"]),
         lambda_local=params.actor.lambda_local, lambda_mh=params.actor.lambda_mh,
-        use_vision=params.actor.use_vision)
+        use_vision=params.actor.use_vision, action_expert_layers=params.actor.action_expert_layers,
+        action_expert_width=params.actor.action_expert_width, lora_rank=params.actor.lora_rank)
     if config.encoder.model_dump() != demos.meta["encoder"]:
         raise StageError(f"{demos.path}: made with another encoder config than params.model gives")
     return config

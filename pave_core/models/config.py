@@ -244,12 +244,22 @@ def actor_config_from_params(
     lambda_local: float = 0.5,
     lambda_mh: float = 0.5,
     use_vision: bool = True,
+    action_expert_layers: int | None = None,
+    action_expert_width: int | None = None,
+    lora_rank: int | None = None,
 ) -> ActorConfig:
-    """The preset with the pipeline's choices applied (validated like any config)."""
+    """The preset with the pipeline's choices applied (validated like any config); a size left
+    None is the preset's."""
     base = ActorConfig.paper() if preset == "paper" else ActorConfig.tiny()
     fields = base.model_dump()
     fields["encoder"]["pretrained_path"] = encoder_path
     fields["backbone"]["pretrained_path"] = backbone_path
+    if lora_rank is not None:
+        fields["backbone"].update(lora_rank=lora_rank, lora_alpha=2.0 * lora_rank)
+    if action_expert_layers is not None:
+        fields["action_expert"]["num_layers"] = action_expert_layers
+    if action_expert_width is not None:
+        fields["action_expert"].update(hidden_size=action_expert_width, num_heads=action_expert_width // 32)
     fields.update(local_offset=local_offset, horizon_fractions=tuple(fractions),
                   lambda_local=lambda_local, lambda_mh=lambda_mh, use_vision=use_vision)
     return ActorConfig.model_validate(fields)

@@ -1,0 +1,48 @@
+"""actor_config_from_params: the pipeline's size overrides over a preset."""
+
+from pathlib import Path
+
+import pytest
+from pydantic import ValidationError
+
+from pave_core.config import ActorParams
+from pave_core.models import ActorConfig, WorldActionActor
+from pave_core.models.config import actor_config_from_params
+
+TARGETS = {"local_offset": 31, "fractions": (0.25, 0.5, 0.75, 1.0)}
+
+
+def test_none_keeps_the_preset_sizes():
+    assert actor_config_from_params("tiny", **TARGETS) == ActorConfig.tiny()
+
+
+def test_size_overrides_reach_the_built_modules():
+    config = actor_config_from_params("tiny", **TARGETS, action_expert_layers=4, action_expert_width=192, lora_rank=32)
+    assert (config.action_expert.num_layers, config.action_expert.hidden_size, config.action_expert.num_heads) == (4, 192, 6)
+    assert (config.backbone.lora_rank, config.backbone.lora_alpha) == (32, 64.0)
+    assert config.encoder == ActorConfig.tiny().encoder  # the cached features stay valid
+    actor = WorldActionActor(config)
+    assert len(actor.action_expert.blocks) == 4
+    q_proj = actor.backbone.qwen.get_base_model().layers[0].self_attn.q_proj
+    assert q_proj.lora_A["default"].weight.shape == (32, 128) and q_proj.scaling["default"] == 2.0
+
+
+def test_a_width_that_does_not_split_into_32_channel_heads_is_refused():
+    with pytest.raises(ValidationError, match="action_expert_width"):
+        ActorParams(action_expert_width=100)
+
+
+def test_the_actor_stage_passes_the_overrides_from_params(tmp_path):
+    from types import SimpleNamespace
+
+    import yaml
+
+    from pave_core.config import compose_params_yaml, parse_params
+    from stages.actor import actor_config
+
+    params = parse_params(yaml.safe_load(compose_params_yaml(
+        Path(__file__).parents[2] / "conf", ["actor.action_expert_layers=5", "actor.lora_rank=16"])), "composed")
+    demos = SimpleNamespace(path=tmp_path, meta={**TARGETS, "encoder": ActorConfig.tiny().encoder.model_dump()})
+    config = actor_config(params, demos)
+    assert config.action_expert.num_layers == 5 and config.backbone.lora_rank == 16
+    assert config.action_expert.hidden_size == ActorConfig.tiny().action_expert.hidden_size
