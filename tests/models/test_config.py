@@ -1,13 +1,16 @@
 """actor_config_from_params: the pipeline's size overrides over a preset."""
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
+import yaml
 from pydantic import ValidationError
 
-from pave_core.config import ActorParams
+from pave_core.config import ActorParams, compose_params_yaml, parse_params
 from pave_core.models import ActorConfig, WorldActionActor
 from pave_core.models.config import actor_config_from_params
+from stages.actor import actor_config
 
 TARGETS = {"local_offset": 31, "fractions": (0.25, 0.5, 0.75, 1.0)}
 
@@ -33,13 +36,6 @@ def test_a_width_that_does_not_split_into_32_channel_heads_is_refused():
 
 
 def test_the_actor_stage_passes_the_overrides_from_params(tmp_path):
-    from types import SimpleNamespace
-
-    import yaml
-
-    from pave_core.config import compose_params_yaml, parse_params
-    from stages.actor import actor_config
-
     params = parse_params(yaml.safe_load(compose_params_yaml(
         Path(__file__).parents[2] / "conf", ["actor.action_expert_layers=5", "actor.lora_rank=16"])), "composed")
     demos = SimpleNamespace(path=tmp_path, meta={**TARGETS, "encoder": ActorConfig.tiny().encoder.model_dump()})
