@@ -21,6 +21,7 @@ model:
   encoder_path: null
   backbone_path: null
   init_seed: 0
+  patch_size: null
 targets:
   local_offset: 31
   fractions:

@@ -35,6 +35,8 @@ model:
   backbone_path: null
   # Seed of the random-init frozen parts (the encoder when no weights are given, the projector).
   init_seed: 0
+  # Encoder patch side in pixels; null keeps the preset's (16: a 4x4 grid per 64 px view).
+  patch_size: null
 
 targets:
   # eq. 5 fixed offset delta and eq. 7 fractions of the remaining episode (paper values).

@@ -114,6 +114,9 @@ class ModelParams(_Section):
     encoder_path: str | None = Field(default=None, description="Local V-JEPA 2 weights directory.")
     backbone_path: str | None = Field(default=None, description="Local Qwen2(.5) weights directory.")
     init_seed: int = Field(default=0, description="Seed of every random-init frozen part (encoder, projector).")
+    # A visual-token count check (README, "Measured"): None keeps the preset's 16 px patches.
+    patch_size: int | None = Field(default=None, ge=1, description=(
+        "Encoder patch side in pixels; must divide its crop size (tiny: 64 px; 16 = 2x16 visual tokens, 8 = 2x64)."))
 
 
 class TargetParams(_Section):

@@ -31,7 +31,7 @@ def actor_config(params: Params, demos: Artifact) -> ActorConfig:
     """The model of params.model/params.actor, with the target offsets the features were made with."""
     config = actor_config_from_params(
         params.model.preset, encoder_path=params.model.encoder_path, backbone_path=params.model.backbone_path,
-        local_offset=demos.meta["local_offset"], fractions=tuple(demos.meta["fractions"]),
+        patch_size=params.model.patch_size, local_offset=demos.meta["local_offset"], fractions=tuple(demos.meta["fractions"]),
         lambda_local=params.actor.lambda_local, lambda_mh=params.actor.lambda_mh,
         use_vision=params.actor.use_vision, action_expert_layers=params.actor.action_expert_layers,
         action_expert_width=params.actor.action_expert_width, lora_rank=params.actor.lora_rank)

@@ -29,7 +29,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     inputs = [collection]
     if round == 0:
         config = actor_config_from_params(params.model.preset, encoder_path=params.model.encoder_path,
-                                          local_offset=params.targets.local_offset,
+                                          patch_size=params.model.patch_size, local_offset=params.targets.local_offset,
                                           fractions=tuple(params.targets.fractions))
         encoder_cfg = config.encoder
         encoder = build_encoder(encoder_cfg, params.model.init_seed)

@@ -244,6 +244,7 @@ def actor_config_from_params(
     lambda_local: float = 0.5,
     lambda_mh: float = 0.5,
     use_vision: bool = True,
+    patch_size: int | None = None,
     action_expert_layers: int | None = None,
     action_expert_width: int | None = None,
     lora_rank: int | None = None,
@@ -254,6 +255,8 @@ def actor_config_from_params(
     fields = base.model_dump()
     fields["encoder"]["pretrained_path"] = encoder_path
     fields["backbone"]["pretrained_path"] = backbone_path
+    if patch_size is not None:
+        fields["encoder"]["patch_size"] = patch_size
     if lora_rank is not None:
         fields["backbone"].update(lora_rank=lora_rank, lora_alpha=2.0 * lora_rank)
     if action_expert_layers is not None:
