@@ -31,6 +31,8 @@ targets:
   - 1.0
 encode:
   batch_size: 128
+  shift_copies: 0
+  shift_pixels: 4
 actor:
   lambda_local: 0.5
   lambda_mh: 0.5

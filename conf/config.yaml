@@ -46,6 +46,10 @@ targets:
 encode:
   # Frames per frozen-encoder forward pass.
   batch_size: 128
+  # Random-shift augmentation of the cached features: this many extra encodings per anchor, each
+  # of the frames moved by up to shift_pixels per axis (edges replicated); 0 = clean frames only.
+  shift_copies: 0
+  shift_pixels: 4
 
 actor:
   # eq. 12 loss weights (paper: 0.5 each); 0 removes a branch (the ablations of Table 11).

@@ -135,6 +135,9 @@ class TargetParams(_Section):
 
 class EncodeParams(_Section):
     batch_size: int = Field(default=128, ge=1, description="Frames per frozen-encoder forward pass.")
+    shift_copies: int = Field(default=0, ge=0, description=(
+        "Randomly shifted encodings cached per anchor; training draws the clean one or a copy uniformly."))
+    shift_pixels: int = Field(default=4, ge=1, description="Largest shift of an augmented copy, per axis.")
 
 
 class ActorParams(_Section):

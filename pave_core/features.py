@@ -6,7 +6,9 @@ episode (t = 0..L-1, the steps that have an action), the current tokens and, for
 Targets that would cross a provenance-segment boundary are not computed and are marked invalid.
 
 Files of a features artifact:
-  features.safetensors   ``current`` (F, N_v, d_v) and ``targets`` (P, N_v, d_v), float16
+  features.safetensors   ``current`` (F, N_v, d_v) and ``targets`` (P, N_v, d_v), float16; with
+                         shift augmentation also ``current_shifted`` (F, K, N_v, d_v): E of K
+                         randomly shifted copies of each anchor's frames
   frames.parquet         one row per anchor: episode_id, task, t, feature_row, proprio, action,
                          segment, plus episode fields (length, outcome, action_source, ...)
   targets_index.parquet  episode_id, t, horizon, target_t, valid, target_row (null when invalid)
@@ -16,6 +18,7 @@ Files of a features artifact:
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -79,6 +82,19 @@ def observation_segments(episode: Episode) -> np.ndarray:
     return np.append(per_action, per_action[-1])
 
 
+def shift_frames(frames: torch.Tensor, pixels: int, generator: torch.Generator) -> torch.Tensor:
+    """Random-shift augmentation (DrQ): each (H, W, 3) frame of the batch moved by its own offset
+    in [-pixels, pixels]^2, edge pixels replicated (= pad by ``pixels``, crop at a random place).
+
+    Frozen features are cached, so image augmentation must happen here, before encoding: DESIGN.md
+    names its absence as the likely reason cached frozen features trailed an augmented CNN."""
+    batch, height, width, _ = frames.shape
+    offsets = torch.randint(-pixels, pixels + 1, (batch, 2), generator=generator)
+    rows = (torch.arange(height)[None, :] + offsets[:, :1]).clamp(0, height - 1)
+    cols = (torch.arange(width)[None, :] + offsets[:, 1:]).clamp(0, width - 1)
+    return frames[torch.arange(batch)[:, None, None], rows[:, :, None], cols[:, None, :]]
+
+
 def _batched(function, inputs: Sequence[torch.Tensor], batch_size: int) -> torch.Tensor:
     total = inputs[0].shape[0]
     outputs = [function(*(x[i:i + batch_size] for x in inputs)) for i in range(0, total, batch_size)]
@@ -88,6 +104,7 @@ def _batched(function, inputs: Sequence[torch.Tensor], batch_size: int) -> torch
 @dataclass
 class _Accumulator:
     current: list[torch.Tensor]
+    shifted: list[torch.Tensor]
     targets: list[torch.Tensor]
     frames: list[dict]
     target_rows: list[dict]
@@ -96,11 +113,18 @@ class _Accumulator:
 
 
 def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset: int,
-                    fractions: Sequence[float], batch_size: int, acc: _Accumulator) -> None:
+                    fractions: Sequence[float], batch_size: int, shift_copies: int, shift_pixels: int,
+                    acc: _Accumulator) -> None:
     meta, length = episode.meta, episode.meta.length
     views = [torch.from_numpy(episode.images[v]) for v in ("global", "wrist")]
     anchors = torch.arange(length)
     current = _batched(encoder.encode_current, [views[0][anchors], views[1][anchors]], batch_size)
+    if shift_copies:
+        # seeded by the episode, so a re-encode gives the same bytes whatever else is encoded
+        generator = torch.Generator().manual_seed(zlib.crc32(meta.episode_id.encode()))
+        acc.shifted.append(torch.stack([
+            _batched(encoder.encode_current, [shift_frames(v[anchors], shift_pixels, generator) for v in views],
+                     batch_size) for _ in range(shift_copies)], dim=1))
 
     segments = observation_segments(episode)
     table = paired_target_table(segments, delta=local_offset, fractions=fractions)
@@ -134,21 +158,26 @@ def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset
 @torch.no_grad()
 def encode_collection(collection: Artifact, rows: Sequence[dict], encoder: FrozenVisualEncoder,
                       out_dir: Path, *, local_offset: int, fractions: Sequence[float],
-                      batch_size: int) -> dict[str, int]:
-    """Write the features of ``rows`` (manifest rows of ``collection``) into ``out_dir``.
+                      batch_size: int, shift_copies: int = 0, shift_pixels: int = 4) -> dict[str, int]:
+    """Write the features of ``rows`` (manifest rows of ``collection``) into ``out_dir``, with
+    ``shift_copies`` randomly shifted encodings of every anchor (see ``shift_frames``).
 
     Censored episodes are skipped (never trained on); episodes without a step have no anchor.
     """
-    acc = _Accumulator([], [], [], [])
+    acc = _Accumulator([], [], [], [], [])
     usable = [row for row in sorted(rows, key=lambda r: r["episode_id"])
               if row["outcome"] != "censored" and row["length"] > 0]
     for row in tqdm(usable, desc="encode", unit="ep", dynamic_ncols=True):
         episode = read_episode(episode_file(collection, row))
-        _encode_episode(episode, encoder, local_offset, fractions, batch_size, acc)
+        _encode_episode(episode, encoder, local_offset, fractions, batch_size, shift_copies, shift_pixels, acc)
     d_v, n_v = encoder.cfg.hidden_size, encoder.cfg.num_visual_tokens
     empty = torch.empty(0, n_v, d_v, dtype=torch.float16)
-    save_file({"current": torch.cat(acc.current) if acc.current else empty,
-               "targets": torch.cat(acc.targets) if acc.targets else empty}, out_dir / FEATURES_FILE)
+    tensors = {"current": torch.cat(acc.current) if acc.current else empty,
+               "targets": torch.cat(acc.targets) if acc.targets else empty}
+    if shift_copies:
+        tensors["current_shifted"] = (torch.cat(acc.shifted) if acc.shifted
+                                      else torch.empty(0, shift_copies, n_v, d_v, dtype=torch.float16))
+    save_file(tensors, out_dir / FEATURES_FILE)
     write_parquet(pa.Table.from_pylist(acc.frames, schema=FRAMES_SCHEMA), out_dir / FRAMES_FILE)
     write_parquet(pa.Table.from_pylist(acc.target_rows, schema=TARGETS_SCHEMA), out_dir / TARGETS_INDEX_FILE)
     save_encoder(encoder, out_dir / ENCODER_FILE)
@@ -163,10 +192,11 @@ class Features:
     targets: torch.Tensor
     frames: pa.Table
     targets_index: pa.Table
+    shifted: torch.Tensor | None = None  # (F, K, N_v, d_v) when encoded with shift augmentation
 
 
 def load_features(artifact: Artifact) -> Features:
     tensors = load_file(artifact.file(FEATURES_FILE))
-    return Features(current=tensors["current"], targets=tensors["targets"],
+    return Features(current=tensors["current"], targets=tensors["targets"], shifted=tensors.get("current_shifted"),
                     frames=pq.read_table(artifact.file(FRAMES_FILE)),
                     targets_index=pq.read_table(artifact.file(TARGETS_INDEX_FILE)))

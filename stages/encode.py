@@ -45,6 +45,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
                         extra={"encoder": encoder_cfg.model_dump(), "local_offset": params.targets.local_offset,
                                "fractions": params.targets.fractions}) as tmp:
         counts = encode_collection(collection, rows, encoder, tmp, local_offset=params.targets.local_offset,
-                                   fractions=params.targets.fractions, batch_size=params.encode.batch_size)
+                                   fractions=params.targets.fractions, batch_size=params.encode.batch_size,
+                                   shift_copies=params.encode.shift_copies, shift_pixels=params.encode.shift_pixels)
     print(f"encoded {counts['episodes']} episodes: {counts['anchors']} anchors, {counts['targets']} targets")
     return dest

@@ -8,7 +8,7 @@ from pave_core.artifacts import open_artifact
 from pave_core.episodes.manifest import episode_file, read_manifest
 from pave_core.episodes.mcap_episode import Episode, read_episode
 from pave_core.features import (ENCODER_FILE, FEATURES_FILE, FRAMES_FILE, TARGETS_INDEX_FILE, build_encoder,
-                                encode_collection, load_encoder, observation_segments)
+                                encode_collection, load_encoder, observation_segments, shift_frames)
 from pave_core.models.config import EncoderConfig
 from tests.fakes import FakeEnvSpec
 from tests.test_collect import JOBS, _collect
@@ -76,3 +76,29 @@ def test_encoder_weights_travel_with_the_features(encoded):
     reloaded = load_encoder(EncoderConfig(), out / ENCODER_FILE)
     image = torch.randint(0, 256, (1, 64, 64, 3), dtype=torch.uint8)
     torch.testing.assert_close(reloaded.encode_current(image, image), encoder.encode_current(image, image))
+
+
+def test_shift_frames_moves_each_frame_within_range_and_replicates_edges():
+    frames = torch.arange(2 * 8 * 8 * 3, dtype=torch.int64).reshape(2, 8, 8, 3).repeat(8, 1, 1, 1)
+    shifted = shift_frames(frames, pixels=2, generator=torch.Generator().manual_seed(0))
+    seen = set()
+    for original, moved in zip(frames, shifted):
+        matches = [(dy, dx) for dy in range(-2, 3) for dx in range(-2, 3)
+                   if torch.equal(moved, original[(torch.arange(8) + dy).clamp(0, 7)][:, (torch.arange(8) + dx).clamp(0, 7)])]
+        assert len(matches) == 1
+        seen.add(matches[0])
+    assert len(seen) > 1  # offsets are drawn per frame
+
+
+def test_shifted_copies_are_encodings_of_shifted_frames_and_reproducible(encoded, tmp_path):
+    collection, rows, encoder, clean_out, _ = encoded
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        encode_collection(collection, rows, encoder, tmp_path / name, local_offset=2, fractions=(0.5, 1.0),
+                          batch_size=4, shift_copies=2, shift_pixels=4)
+    assert (tmp_path / "a" / FEATURES_FILE).read_bytes() == (tmp_path / "b" / FEATURES_FILE).read_bytes()
+    tensors, clean = load_file(tmp_path / "a" / FEATURES_FILE), load_file(clean_out / FEATURES_FILE)
+    torch.testing.assert_close(tensors["current"], clean["current"])  # the clean encoding is untouched
+    assert tensors["current_shifted"].shape == (len(clean["current"]), 2, *clean["current"].shape[1:])
+    assert not torch.equal(tensors["current_shifted"][:, 0], tensors["current"])
+    assert not torch.equal(tensors["current_shifted"][:, 0], tensors["current_shifted"][:, 1])

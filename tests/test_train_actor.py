@@ -11,7 +11,7 @@ from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
 from pave_core.policy import load_policy
-from pave_core.train.actor import TrainingPart, _chunks, build_training_set, train_actor
+from pave_core.train.actor import TrainingPart, _chunks, _current_tokens, build_training_set, train_actor
 from tests.fakes import FakeEnvSpec
 from tests.test_features import encoded  # noqa: F401  (fixture)
 
@@ -120,3 +120,23 @@ def test_balance_tasks_gives_every_task_an_equal_share_of_its_group(trained):
     assert balanced.sample_weight[:n][short].sum().item() == pytest.approx(0.375)
     assert balanced.sample_weight[:n][~short].sum().item() == pytest.approx(0.375)
     assert balanced.sample_weight[n:].sum().item() == pytest.approx(0.25)  # the pool's share is untouched
+
+
+def test_shifted_copies_reach_batches_in_place_of_the_clean_tokens(trained):
+    _, single, _ = trained
+    features = load_features(open_artifact(trained[0].parent / "features"))
+    # copy k of every anchor holds the constant k + 1, so a batch shows which copy each anchor drew
+    copies = torch.arange(1, 4, dtype=torch.float16)[None, :, None, None].expand(len(features.current), 3,
+                                                                              *features.current.shape[1:])
+    shifted = dataclasses.replace(features, shifted=copies.clone())
+    data = build_training_set([TrainingPart(shifted, lambda row: "positive")], (0.5, 1.0), 20,
+                              normalizer=single.normalizer)
+    idx = torch.arange(len(data.conditions)).repeat(20)
+    tokens = _current_tokens(data, idx, torch.Generator().manual_seed(0))
+    drawn = [0 if torch.equal(token, data.current[j].float()) else int(token[0, 0])
+             for token, j in zip(tokens, idx.tolist())]
+    assert set(drawn) == {0, 1, 2, 3}  # the clean tokens and every copy
+    assert torch.equal(_current_tokens(single, idx, torch.Generator()), single.current[idx].float())
+    with pytest.raises(ValueError, match="shift_copies"):
+        build_training_set([TrainingPart(shifted, lambda row: "positive"), TrainingPart(features, lambda row: "null")],
+                           (0.5, 1.0), 20, normalizer=single.normalizer)

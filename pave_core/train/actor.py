@@ -39,6 +39,7 @@ CONDITIONS = ("positive", "negative", "null")
 @dataclass
 class TrainingSet:
     current: torch.Tensor  # (F, N_v, d_v) float16, cached E(o_t)
+    shifted: torch.Tensor | None  # (F, K, N_v, d_v) float16, E of K shifted copies of o_t, or None
     targets: torch.Tensor  # (P, N_v, d_v) float16, cached E_pair
     chunks: torch.Tensor  # (F, H, 7) normalised action chunks
     chunk_mask: torch.Tensor  # (F, H) bool, m^a
@@ -106,6 +107,8 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
     anchors, so a task with short episodes (Lift: 35 steps) is not drowned by one with long ones
     (PickPlaceCan: 160 steps, 4.7x the anchors for the same number of demonstrations)."""
     pieces, target_offset = [], 0
+    if len({None if part.features.shifted is None else part.features.shifted.shape[1] for part in parts}) > 1:
+        raise ValueError("features encoded with different encode.shift_copies cannot train together")
     for part in parts:
         frames = part.features.frames
         chunks, mask = _chunks(frames, horizon)
@@ -113,9 +116,11 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
         conditions = [part.condition_of(row) for row in frames.to_pylist()]
         keep = np.array([c is not None for c in conditions], dtype=bool)
         if keep.any():
+            feature_rows = torch.from_numpy(frames["feature_row"].to_numpy()[keep])
             shift = lambda rows: np.where(rows >= 0, rows + target_offset, -1)  # noqa: E731
             pieces.append({
-                "current": part.features.current[torch.from_numpy(frames["feature_row"].to_numpy()[keep])],
+                "current": part.features.current[feature_rows],
+                "shifted": None if part.features.shifted is None else part.features.shifted[feature_rows],
                 "chunks": chunks[keep], "mask": mask[keep],
                 "actions": np.asarray(frames["action"].to_pylist(), np.float32)[keep],
                 "proprio": np.asarray(frames["proprio"].to_pylist(), np.float32)[keep],
@@ -141,6 +146,7 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
     chunks = (cat("chunks") - normalizer.action_mean) / normalizer.action_std * mask[..., None]
     return TrainingSet(
         current=torch.cat([p["current"] for p in pieces]),
+        shifted=None if pieces[0]["shifted"] is None else torch.cat([p["shifted"] for p in pieces]),
         targets=torch.cat([part.features.targets for part in parts]),
         chunks=torch.from_numpy(chunks.astype(np.float32)), chunk_mask=torch.from_numpy(mask),
         proprio=torch.from_numpy((cat("proprio") - normalizer.proprio_mean) / normalizer.proprio_std),
@@ -165,6 +171,15 @@ def _gather_targets(data: TrainingSet, rows: torch.Tensor) -> tuple[torch.Tensor
     return tokens, valid.float()
 
 
+def _current_tokens(data: TrainingSet, idx: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """The anchors' cached E(o_t); with shifted copies, the clean one or a copy, uniformly per anchor."""
+    if data.shifted is None:
+        return data.current[idx].float()
+    copy = torch.randint(0, data.shifted.shape[1] + 1, (len(idx),), generator=generator)
+    choices = torch.cat([data.current[idx, None], data.shifted[idx]], dim=1)
+    return choices[torch.arange(len(idx)), copy].float()
+
+
 def make_batch(data: TrainingSet, idx: torch.Tensor, tokenizer, config: ActorConfig,
                generator: torch.Generator, label_dropout: float) -> ActorBatch:
     conditions = [data.conditions[i] for i in idx.tolist()]
@@ -172,7 +187,7 @@ def make_batch(data: TrainingSet, idx: torch.Tensor, tokenizer, config: ActorCon
     conditions = ["null" if drop else c for c, drop in zip(conditions, dropped.tolist())]
     prompt_ids, prompt_mask = tokenize_prompts(tokenizer, [data.instructions[i] for i in idx.tolist()], conditions)
     batch: ActorBatch = {
-        "current_tokens": data.current[idx].float(), "prompt_ids": prompt_ids, "prompt_mask": prompt_mask,
+        "current_tokens": _current_tokens(data, idx, generator), "prompt_ids": prompt_ids, "prompt_mask": prompt_mask,
         "actions": data.chunks[idx], "action_mask": data.chunk_mask[idx].float(), "proprio": data.proprio[idx]}
     if config.lambda_local > 0:
         batch["local_targets"], batch["local_mask"] = _gather_targets(data, data.local_row[idx])
