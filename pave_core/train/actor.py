@@ -173,11 +173,12 @@ def _gather_targets(data: TrainingSet, rows: torch.Tensor) -> tuple[torch.Tensor
 
 def _current_tokens(data: TrainingSet, idx: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
     """The anchors' cached E(o_t); with shifted copies, the clean one or a copy, uniformly per anchor."""
-    if data.shifted is None:
-        return data.current[idx].float()
-    copy = torch.randint(0, data.shifted.shape[1] + 1, (len(idx),), generator=generator)
-    choices = torch.cat([data.current[idx, None], data.shifted[idx]], dim=1)
-    return choices[torch.arange(len(idx)), copy].float()
+    tokens = data.current[idx].float()
+    if data.shifted is not None:
+        copy = torch.randint(0, data.shifted.shape[1] + 1, (len(idx),), generator=generator)
+        drawn = copy > 0  # only the anchors that drew a shifted copy are gathered again
+        tokens[drawn] = data.shifted[idx[drawn], copy[drawn] - 1].float()
+    return tokens
 
 
 def make_batch(data: TrainingSet, idx: torch.Tensor, tokenizer, config: ActorConfig,
