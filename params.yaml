@@ -40,6 +40,7 @@ actor:
   steps: 6000
   batch_size: 32
   balance_tasks: true
+  action_scaling: zscore
   lr: 0.0003
   weight_decay: 0.01
   warmup_steps: 200

@@ -149,6 +149,10 @@ class ActorParams(_Section):
     balance_tasks: bool = Field(default=True, description=(
         "Give every task an equal share of each batch; False samples anchors uniformly, so tasks with "
         "long episodes dominate (PickPlaceCan demos hold 4.7x Lift's anchors)."))
+    action_scaling: Literal["zscore", "range"] = Field(default="zscore", description=(
+        "Action normalisation of the base actor (later rounds reuse it): per-dimension z-scores, or "
+        "[min, max] -> [-1, 1]. Z-scores turn Stack's rare yaw turns (16% of its steps, the only "
+        "non-zero yaw of any task) into targets of up to 12 std."))
     lr: float = Field(default=3e-4, gt=0.0)
     weight_decay: float = Field(default=0.01, ge=0.0)
     warmup_steps: int = Field(default=200, ge=0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -12,9 +13,15 @@ NORMALIZER_FILE = "normalizer.json"
 _STD_FLOOR = 1e-3  # a constant dimension (e.g. an unused rotation) must not blow up
 
 
+ActionScaling = Literal["zscore", "range"]
+
+
 @dataclass
 class Normalizer:
-    """Per-dimension z-scores of actions and proprioception, fitted on the training anchors."""
+    """Per-dimension ``(x - mean) / std`` of actions and proprioception, fitted on the training
+    anchors. Proprioception always takes z-scores; actions take z-scores, or with ``range`` the
+    centre and half-width of each dimension's [min, max] (so they land in [-1, 1], the scaling of
+    diffusion_policy), which ``mean``/``std`` then hold, so deployment inverts both alike."""
 
     action_mean: np.ndarray
     action_std: np.ndarray
@@ -22,8 +29,15 @@ class Normalizer:
     proprio_std: np.ndarray
 
     @classmethod
-    def fit(cls, actions: np.ndarray, proprio: np.ndarray) -> "Normalizer":
-        return cls(actions.mean(0), np.maximum(actions.std(0), _STD_FLOOR),
+    def fit(cls, actions: np.ndarray, proprio: np.ndarray, action_scaling: ActionScaling = "zscore") -> "Normalizer":
+        if action_scaling == "range":
+            low, high = actions.min(0), actions.max(0)
+            action_centre, action_scale = (high + low) / 2, (high - low) / 2
+        elif action_scaling == "zscore":
+            action_centre, action_scale = actions.mean(0), actions.std(0)
+        else:
+            raise ValueError(f"unknown action_scaling {action_scaling!r} (known: zscore, range)")
+        return cls(action_centre, np.maximum(action_scale, _STD_FLOOR),
                    proprio.mean(0), np.maximum(proprio.std(0), _STD_FLOOR))
 
     def save(self, path: Path) -> None:

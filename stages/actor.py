@@ -47,7 +47,7 @@ def train_into(dest: Path, round: int, params: Params, config_hash: str, config:
     demos = inputs[0]
     torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
     data = build_training_set(parts, config.horizon_fractions, config.chunk_size, normalizer,
-                              balance_tasks=params.actor.balance_tasks)
+                              balance_tasks=params.actor.balance_tasks, action_scaling=params.actor.action_scaling)
     version = hashlib.sha256(":".join([config_hash] + [a.hash for a in inputs]).encode()).hexdigest()[:12]
     hp = params.actor
     with ArtifactWriter(dest, kind="actor", stage="actor", round=round, config_hash=config_hash,

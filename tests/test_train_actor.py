@@ -7,6 +7,7 @@ import torch
 from safetensors import safe_open
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.config import ActorParams, Params
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
@@ -140,3 +141,26 @@ def test_shifted_copies_reach_batches_in_place_of_the_clean_tokens(trained):
     with pytest.raises(ValueError, match="shift_copies"):
         build_training_set([TrainingPart(shifted, lambda row: "positive"), TrainingPart(features, lambda row: "null")],
                            (0.5, 1.0), 20, normalizer=single.normalizer)
+
+
+def test_range_scaled_chunks_lie_in_minus_one_to_one_and_the_stage_passes_the_setting(trained, monkeypatch):
+    features = load_features(open_artifact(trained[0].parent / "features"))
+    data = build_training_set([TrainingPart(features, lambda row: "positive")], (0.5, 1.0), 20,
+                              action_scaling="range")
+    valid = data.chunks[data.chunk_mask]
+    assert valid.min().item() >= -1.0 - 1e-6 and valid.max().item() <= 1.0 + 1e-6
+    assert valid.abs().max().item() == pytest.approx(1.0)  # an extreme action reaches the bound
+
+    import stages.actor
+
+    seen = {}
+
+    def capture(*args, **kwargs):
+        seen.update(kwargs)
+        raise RuntimeError("captured")
+
+    monkeypatch.setattr(stages.actor, "build_training_set", capture)
+    params = Params(actor=ActorParams(action_scaling="range"))
+    with pytest.raises(RuntimeError, match="captured"):
+        stages.actor.train_into(trained[0].parent / "unused", 0, params, "c", ActorConfig.tiny(), [], [None])
+    assert seen["action_scaling"] == "range"

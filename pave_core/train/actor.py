@@ -29,7 +29,7 @@ from pave_core.features import Features
 from pave_core.models.actor import WEIGHTS_FILE, ActorBatch, WorldActionActor, parameter_counts, save_actor
 from pave_core.models.config import ActorConfig
 from pave_core.models.tokenizer import build_word_tokenizer, load_tokenizer, tokenize_prompts
-from pave_core.normalizer import NORMALIZER_FILE, Normalizer
+from pave_core.normalizer import NORMALIZER_FILE, ActionScaling, Normalizer
 from pave_core.sim.tasks import TASKS
 from pave_core.targets import LOCAL_HORIZON, horizon_label
 
@@ -100,8 +100,10 @@ class TrainingPart:
 
 
 def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float], horizon: int,
-                       normalizer: Normalizer | None = None, balance_tasks: bool = False) -> TrainingSet:
-    """The anchors of all parts, normalised with ``normalizer`` (fitted on them if None).
+                       normalizer: Normalizer | None = None, balance_tasks: bool = False,
+                       action_scaling: ActionScaling = "zscore") -> TrainingSet:
+    """The anchors of all parts, normalised with ``normalizer`` (fitted on them with
+    ``action_scaling`` if None).
 
     ``balance_tasks`` splits each group's share evenly over its tasks before spreading it over their
     anchors, so a task with short episodes (Lift: 35 steps) is not drowned by one with long ones
@@ -141,7 +143,7 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
         piece["weight"] = np.array([piece["share"] / strata_per_group[key[0]] / anchors[key]
                                     for key in stratum(piece)], dtype=np.float64)
     cat = lambda key: np.concatenate([p[key] for p in pieces])  # noqa: E731
-    normalizer = normalizer or Normalizer.fit(cat("actions"), cat("proprio"))
+    normalizer = normalizer or Normalizer.fit(cat("actions"), cat("proprio"), action_scaling)
     mask = cat("mask")
     chunks = (cat("chunks") - normalizer.action_mean) / normalizer.action_std * mask[..., None]
     return TrainingSet(
