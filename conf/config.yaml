@@ -63,6 +63,9 @@ actor:
   # Equal share of each batch per task (false: uniform over anchors, so PickPlaceCan's long
   # episodes take 60% of the default demos' batches and Lift 13%).
   balance_tasks: true
+  # Action normalisation: zscore, or range ([min, max] -> [-1, 1] per dimension; z-scores make
+  # Stack's rare yaw turns targets of up to 12 std).
+  action_scaling: zscore
   lr: 3.0e-4
   weight_decay: 0.01
   warmup_steps: 200
