@@ -85,7 +85,8 @@ def _episodes_per_task(features, tasks: list[str], limit: int):
 
 @torch.no_grad()
 def score(policy: Policy, data: TrainingSet, tasks: np.ndarray, draws: int, execute: int, seed: int) -> dict:
-    actor, n = policy.actor, data.normalizer
+    actor = policy.actor
+    std, mean = torch.from_numpy(data.normalizer.action_std).float(), torch.from_numpy(data.normalizer.action_mean).float()
     generator = torch.Generator().manual_seed(seed)
     count, _, action_dim = data.chunks.shape
     flow = torch.zeros(count, action_dim)
@@ -105,7 +106,6 @@ def score(policy: Policy, data: TrainingSet, tasks: np.ndarray, draws: int, exec
             flow[idx] += (per_dim * action_mask[..., None]).sum(1) / action_mask.sum(1, keepdim=True).clamp(min=1) / draws
         noise = torch.randn(actions.shape, generator=generator)
         chunk = sample_actions(actor.action_expert, placeholders, proprio, actor.config.num_flow_steps, noise)
-        std, mean = torch.from_numpy(n.action_std).float(), torch.from_numpy(n.action_mean).float()
         predicted = (chunk * std + mean).clamp(-1, 1)[:, :execute]
         expert = (actions * std + mean)[:, :execute]
         valid = action_mask[:, :execute]
@@ -149,16 +149,19 @@ def main() -> None:
     sets = {"dev": dev_features(args.work, args.tasks, args.episodes, encoder_file, config, args.workers)}
     if args.train_features:
         sets["train"] = load_features(open_artifact(args.train_features, kind="features"))
+    parts, tasks = {}, {}  # which anchors are scored, the same for every actor
+    for set_name, features in sets.items():
+        parts[set_name] = TrainingPart(features, _episodes_per_task(features, args.tasks, args.episodes))
+        keep = np.array([parts[set_name].condition_of(row) is not None for row in features.frames.to_pylist()])
+        tasks[set_name] = np.asarray(features.frames["task"].to_pylist())[keep]
     results = {"episodes_per_task": args.episodes, "draws": args.draws, "execute": args.execute, "actors": {}}
     for name, directory in actors.items():
         policy = load_policy(directory)
         results["actors"][name] = {"dir": str(directory)}
-        for set_name, features in sets.items():
-            part = TrainingPart(features, _episodes_per_task(features, args.tasks, args.episodes))
+        for set_name, part in parts.items():
             data = build_training_set([part], config.horizon_fractions, config.chunk_size, policy.normalizer)
-            keep = np.array([part.condition_of(row) is not None for row in features.frames.to_pylist()])
-            tasks = np.asarray(features.frames["task"].to_pylist())[keep]
-            results["actors"][name][set_name] = score(policy, data, tasks, args.draws, args.execute, args.seed)
+            results["actors"][name][set_name] = score(policy, data, tasks[set_name], args.draws, args.execute,
+                                                      args.seed)
             print(name, set_name, json.dumps(results["actors"][name][set_name]), flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2) + "\n")

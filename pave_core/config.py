@@ -140,6 +140,9 @@ class EncodeParams(_Section):
     shift_pixels: int = Field(default=4, ge=1, description="Largest shift of an augmented copy, per axis.")
 
 
+ActionScaling = Literal["zscore", "range"]  # pave_core.normalizer.Normalizer.fit
+
+
 class ActorParams(_Section):
     lambda_local: float = Field(default=0.5, ge=0.0, description="eq. 12 weight of L_local (0 drops it).")
     lambda_mh: float = Field(default=0.5, ge=0.0, description="eq. 12 weight of L_MH (0 drops it).")
@@ -149,7 +152,7 @@ class ActorParams(_Section):
     balance_tasks: bool = Field(default=True, description=(
         "Give every task an equal share of each batch; False samples anchors uniformly, so tasks with "
         "long episodes dominate (PickPlaceCan demos hold 4.7x Lift's anchors)."))
-    action_scaling: Literal["zscore", "range"] = Field(default="zscore", description=(
+    action_scaling: ActionScaling = Field(default="zscore", description=(
         "Action normalisation of the base actor (later rounds reuse it): per-dimension z-scores, or "
         "[min, max] -> [-1, 1]. Z-scores turn Stack's rare yaw turns (16% of its steps, the only "
         "non-zero yaw of any task) into targets of up to 12 std."))

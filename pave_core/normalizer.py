@@ -5,15 +5,13 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
+from pave_core.config import ActionScaling
+
 NORMALIZER_FILE = "normalizer.json"
 _STD_FLOOR = 1e-3  # a constant dimension (e.g. an unused rotation) must not blow up
-
-
-ActionScaling = Literal["zscore", "range"]
 
 
 @dataclass

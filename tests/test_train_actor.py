@@ -13,6 +13,7 @@ from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
 from pave_core.policy import load_policy
 from pave_core.train.actor import TrainingPart, _chunks, _current_tokens, build_training_set, train_actor
+import stages.actor
 from tests.fakes import FakeEnvSpec
 from tests.test_features import encoded  # noqa: F401  (fixture)
 
@@ -150,8 +151,6 @@ def test_range_scaled_chunks_lie_in_minus_one_to_one_and_the_stage_passes_the_se
     valid = data.chunks[data.chunk_mask]
     assert valid.min().item() >= -1.0 - 1e-6 and valid.max().item() <= 1.0 + 1e-6
     assert valid.abs().max().item() == pytest.approx(1.0)  # an extreme action reaches the bound
-
-    import stages.actor
 
     seen = {}
 
