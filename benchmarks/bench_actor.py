@@ -39,6 +39,8 @@ from pave_core.normalizer import NORMALIZER_FILE, Normalizer
 from pave_core.policy import load_policy
 from pave_core.train.actor import make_tokenizer
 
+from probing import expert_frames, ridge_probe
+
 
 class _Observation:
     def __init__(self, rng: np.random.Generator, size: int) -> None:
@@ -124,48 +126,16 @@ def training_throughput(steps: int, batch_size: int) -> dict:
             "speedup_cached_over_in_loop": round(rates["cached_features"] / rates["encoding_in_loop"], 3)}
 
 
-def linear_probe(episodes: int, seed: int = 0) -> dict:
-    from pave_core.episodes.splits import init_state_ids
-    from pave_core.sim.env import make_env
-    from pave_core.sim.experts import make_expert
-
+def linear_probe(episodes: int) -> dict:
     config = ActorConfig.tiny()
     encoder = build_encoder(config.encoder, init_seed=0)
-    features, targets, groups = [], [], []
-    env, expert = make_env("Lift", image_size=config.encoder.crop_size), make_expert("Lift")
-    for episode, state in enumerate(init_state_ids("dev", episodes)):
-        observation = env.reset(state)
-        expert.reset(observation)
-        frames = [observation]
-        for _ in range(env.horizon):
-            result = env.step(expert.act(observation))
-            observation = result.observation
-            frames.append(observation)
-            if result.success:
-                break
-        g = torch.from_numpy(np.stack([f.agentview for f in frames]))
-        w = torch.from_numpy(np.stack([f.wrist for f in frames]))
-        features.append(encoder.encode_current(g, w).flatten(1).numpy())
-        targets.append(np.stack([f.object_pos[:3] for f in frames]))
-        groups += [episode] * len(frames)
-    env.close()
-    x, y, groups = np.concatenate(features), np.concatenate(targets), np.array(groups)
-    test = groups >= int(0.75 * episodes)  # held-out episodes, never used to fit or choose
-    val = ~test & (groups >= int(0.6 * episodes))  # chooses the ridge strength
-    fit = ~test & ~val
-
-    def ridge_r2(train: np.ndarray, evaluate: np.ndarray, alpha: float) -> np.ndarray:
-        mean, std = x[train].mean(0), x[train].std(0) + 1e-6
-        a, y_mean = (x[train] - mean) / std, y[train].mean(0)
-        w = np.linalg.solve(a.T @ a + alpha * np.eye(a.shape[1]), a.T @ (y[train] - y_mean))
-        prediction = (x[evaluate] - mean) / std @ w + y_mean
-        return 1 - ((y[evaluate] - prediction) ** 2).sum(0) / ((y[evaluate] - y[evaluate].mean(0)) ** 2).sum(0)
-
-    alpha = max((1.0, 10.0, 100.0, 1000.0, 10000.0), key=lambda a: ridge_r2(fit, val, a).mean())
-    r2 = ridge_r2(~test, test, alpha)
-    best = {"alpha": alpha, "r2_xyz": [round(float(v), 4) for v in r2], "r2_mean": round(float(r2.mean()), 4)}
-    return {"task": "Lift", "split": "dev", "episodes": episodes, "frames": len(x),
-            "feature_dim": x.shape[1], "held_out_episodes": int(episodes - int(0.75 * episodes)), **best}
+    frames = expert_frames("Lift", episodes, config.encoder.crop_size)
+    with torch.no_grad():
+        tokens = encoder.encode_current(torch.from_numpy(frames.agentview), torch.from_numpy(frames.wrist))
+    probe = ridge_probe(tokens.flatten(1).numpy(), frames.object_pos, frames.episode)
+    return {"task": "Lift", "split": "dev", "episodes": episodes, "frames": len(frames.episode),
+            "alpha": probe["alpha"], "r2_xyz": probe["r2"], "r2_mean": probe["r2_mean"],
+            "feature_dim": probe["feature_dim"], "held_out_episodes": probe["held_out_episodes"]}
 
 
 def main() -> None:
