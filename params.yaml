@@ -41,6 +41,8 @@ actor:
   batch_size: 32
   balance_tasks: true
   action_scaling: zscore
+  curriculum_tasks: []
+  curriculum_steps: 0
   lr: 0.0003
   weight_decay: 0.01
   warmup_steps: 200

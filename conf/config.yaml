@@ -66,6 +66,10 @@ actor:
   # Action normalisation: zscore, or range ([min, max] -> [-1, 1] per dimension; z-scores make
   # Stack's rare yaw turns targets of up to 12 std).
   action_scaling: zscore
+  # Task curriculum of the base actor: its first curriculum_steps updates draw only these tasks'
+  # anchors, later ones every task's ([] and 0: none). Later rounds do not repeat it.
+  curriculum_tasks: []
+  curriculum_steps: 0
   lr: 3.0e-4
   weight_decay: 0.01
   warmup_steps: 200

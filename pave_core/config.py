@@ -156,6 +156,13 @@ class ActorParams(_Section):
         "Action normalisation of the base actor (later rounds reuse it): per-dimension z-scores, or "
         "[min, max] -> [-1, 1]. Z-scores turn Stack's rare yaw turns (16% of its steps, the only "
         "non-zero yaw of any task) into targets of up to 12 std."))
+    curriculum_tasks: list[str] = Field(default=[], description=(
+        "Tasks the base actor's first `curriculum_steps` updates draw from (task-balanced among them); "
+        "later updates draw from every task. Trained on three tasks from the start, the tiny actor "
+        "barely reads the cube's position from its visual tokens; started from a Lift-only actor, "
+        "multi-task training keeps that reading (README, \"Measured\"). Later rounds restart from the "
+        "base actor and do not repeat it."))
+    curriculum_steps: int = Field(default=0, ge=0, description="Updates of the curriculum's first phase.")
     lr: float = Field(default=3e-4, gt=0.0)
     weight_decay: float = Field(default=0.01, ge=0.0)
     warmup_steps: int = Field(default=200, ge=0)
@@ -168,6 +175,21 @@ class ActorParams(_Section):
         "DiT width, one head per 32 channels (tiny 128, paper 1152)."))
     lora_rank: int | None = Field(default=None, ge=1, description="Qwen LoRA rank, alpha = 2 x rank (tiny 8, paper 32).")
     log_every: int = Field(default=50, ge=1, description="Steps between train_log.parquet rows.")
+
+    @field_validator("curriculum_tasks")
+    @classmethod
+    def _known_curriculum_tasks(cls, tasks: list[str]) -> list[str]:
+        for name in tasks:
+            _check_task(name)
+        return tasks
+
+    @model_validator(mode="after")
+    def _curriculum_fits(self) -> "ActorParams":
+        if bool(self.curriculum_tasks) != (self.curriculum_steps > 0):
+            raise ValueError("curriculum_tasks and curriculum_steps go together: set both, or neither")
+        if self.curriculum_steps >= self.steps:
+            raise ValueError(f"curriculum_steps ({self.curriculum_steps}) must be below steps ({self.steps})")
+        return self
 
 
 class EvaluateParams(_Section):
@@ -227,6 +249,13 @@ class Params(_Section):
     advantages: AdvantageParams = AdvantageParams()
     relabel: RelabelParams = RelabelParams()
     evolve: EvolveActorParams = EvolveActorParams()
+
+    @model_validator(mode="after")
+    def _curriculum_tasks_are_trained(self) -> "Params":
+        missing = [t for t in self.actor.curriculum_tasks if t not in self.sim.tasks]
+        if missing:
+            raise ValueError(f"actor.curriculum_tasks {missing} are not in sim.tasks {self.sim.tasks}")
+        return self
 
     @model_validator(mode="after")
     def _round_ids_follow_rounds(self) -> "Params":

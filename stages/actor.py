@@ -16,7 +16,7 @@ from pave_core.episodes.manifest import write_parquet
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.config import ActorConfig, actor_config_from_params
 from pave_core.normalizer import Normalizer
-from pave_core.train.actor import TrainingPart, build_training_set, train_actor
+from pave_core.train.actor import TrainingPart, build_training_set, curriculum_weights, train_actor
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
 
 READS = ("model", "actor")
@@ -43,19 +43,29 @@ def actor_config(params: Params, demos: Artifact) -> ActorConfig:
 def train_into(dest: Path, round: int, params: Params, config_hash: str, config: ActorConfig,
                parts: Sequence[TrainingPart], inputs: Sequence[Artifact], normalizer: Normalizer | None = None,
                init_from: Artifact | None = None) -> Path:
-    """Train on ``parts`` and publish the actor artifact (weights, tokenizer, normaliser, log)."""
+    """Train on ``parts`` and publish the actor artifact (weights, tokenizer, normaliser, log).
+
+    Only the base actor (trained from scratch) runs params.actor's task curriculum."""
     demos = inputs[0]
     torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
     data = build_training_set(parts, config.horizon_fractions, config.chunk_size, normalizer,
                               balance_tasks=params.actor.balance_tasks, action_scaling=params.actor.action_scaling)
-    version = hashlib.sha256(":".join([config_hash] + [a.hash for a in inputs]).encode()).hexdigest()[:12]
     hp = params.actor
+    # later rounds start from the base actor, which has been through the curriculum already
+    curriculum_tasks, curriculum_steps = (hp.curriculum_tasks, hp.curriculum_steps) if init_from is None else ((), 0)
+    if curriculum_steps:
+        try:
+            curriculum_weights(data, curriculum_tasks)
+        except ValueError as err:
+            raise StageError(f"actor.curriculum_tasks: {err}") from None
+    version = hashlib.sha256(":".join([config_hash] + [a.hash for a in inputs]).encode()).hexdigest()[:12]
     with ArtifactWriter(dest, kind="actor", stage="actor", round=round, config_hash=config_hash,
                         inputs=inputs, policy_version=f"actor-r{round}-{version}") as tmp:
         log = train_actor(config, demos.file(ENCODER_FILE), data, tmp, steps=hp.steps, batch_size=hp.batch_size,
                           lr=hp.lr, weight_decay=hp.weight_decay, warmup_steps=hp.warmup_steps,
                           label_dropout=hp.label_dropout, seed=hp.seed, log_every=hp.log_every,
-                          init_from=init_from.path if init_from is not None else None)
+                          init_from=init_from.path if init_from is not None else None,
+                          curriculum_tasks=curriculum_tasks, curriculum_steps=curriculum_steps)
         write_parquet(pa.Table.from_pylist(log), tmp / TRAIN_LOG_FILE)
     return dest
 

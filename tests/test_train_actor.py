@@ -1,4 +1,5 @@
 import dataclasses
+from types import SimpleNamespace
 
 import numpy as np
 import pyarrow as pa
@@ -12,7 +13,9 @@ from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
 from pave_core.policy import load_policy
-from pave_core.train.actor import TrainingPart, _chunks, _current_tokens, build_training_set, train_actor
+import pave_core.train.actor
+from pave_core.train.actor import (TrainingPart, _chunks, _current_tokens, build_training_set, curriculum_weights,
+                                   make_batch, train_actor)
 import stages.actor
 from tests.fakes import FakeEnvSpec
 from tests.test_features import encoded  # noqa: F401  (fixture)
@@ -102,26 +105,90 @@ def test_mixture_shares_and_target_rows_of_two_parts(trained):
     assert torch.allclose(pool_weights, pool_weights[0]) and pool_weights.sum().item() == pytest.approx(0.5)
 
 
+def _two_task_features(features):
+    """The fixture's features with the first episode relabelled "Short" and the rest "Long"."""
+    episodes = features.frames["episode_id"].to_pylist()
+    tasks = ["Short" if e == episodes[0] else "Long" for e in episodes]
+    frames = features.frames.set_column(features.frames.schema.get_field_index("task"), "task", pa.array(tasks))
+    return dataclasses.replace(features, frames=frames), np.array(tasks) == "Short"
+
+
 def test_balance_tasks_gives_every_task_an_equal_share_of_its_group(trained):
     _, single, _ = trained
     features = load_features(open_artifact(trained[0].parent / "features"))
-    episodes = features.frames["episode_id"].to_pylist()
-    first = episodes[0]
-    tasks = ["Short" if e == first else "Long" for e in episodes]  # one episode vs all the others
-    two_tasks = dataclasses.replace(features, frames=features.frames.set_column(
-        features.frames.schema.get_field_index("task"), "task", pa.array(tasks)))
-    short = np.array(tasks) == "Short"
-    assert 0 < short.sum() < len(tasks) / 2
+    two_tasks, short = _two_task_features(features)
+    assert 0 < short.sum() < len(short) / 2
     uniform = build_training_set([TrainingPart(two_tasks, lambda row: "positive")], (0.5, 1.0), 20,
                                  normalizer=single.normalizer)
     assert uniform.sample_weight[short].sum().item() == pytest.approx(short.mean())
     balanced = build_training_set([TrainingPart(two_tasks, lambda row: "positive", 0.75, "demo"),
                                    TrainingPart(features, lambda row: "negative", 0.25, "pool")], (0.5, 1.0), 20,
                                   normalizer=single.normalizer, balance_tasks=True)
-    n = len(tasks)
+    n = len(short)
     assert balanced.sample_weight[:n][short].sum().item() == pytest.approx(0.375)
     assert balanced.sample_weight[:n][~short].sum().item() == pytest.approx(0.375)
     assert balanced.sample_weight[n:].sum().item() == pytest.approx(0.25)  # the pool's share is untouched
+
+
+def test_curriculum_weights_keep_only_the_named_tasks_and_stay_balanced_among_them(trained):
+    _, single, _ = trained
+    two_tasks, short = _two_task_features(load_features(open_artifact(trained[0].parent / "features")))
+    data = build_training_set([TrainingPart(two_tasks, lambda row: "positive")], (0.5, 1.0), 20,
+                              normalizer=single.normalizer, balance_tasks=True)
+    assert list(data.tasks) == ["Short" if s else "Long" for s in short]
+    first = curriculum_weights(data, ["Short"])
+    assert first[~torch.from_numpy(short)].sum().item() == 0.0 and first.sum().item() == pytest.approx(1.0)
+    assert torch.allclose(first[torch.from_numpy(short)], data.sample_weight[torch.from_numpy(short)] * 2)
+    assert torch.allclose(curriculum_weights(data, ["Short", "Long"]), data.sample_weight)
+    with pytest.raises(ValueError, match="no anchor to train on: \\['Stack'\\]"):
+        curriculum_weights(data, ["Short", "Stack"])
+
+
+def test_curriculum_phase_draws_only_its_tasks_then_every_task(trained, monkeypatch, tmp_path):
+    _, single, _ = trained
+    features = load_features(open_artifact(trained[0].parent / "features"))
+    two_tasks, short = _two_task_features(features)
+    data = build_training_set([TrainingPart(two_tasks, lambda row: "positive")], (0.5, 1.0), 20,
+                              normalizer=single.normalizer, balance_tasks=True)
+    drawn = []
+
+    def recording(data_, idx, *args):
+        drawn.append(set(data_.tasks[idx.numpy()].tolist()))
+        return make_batch(data_, idx, *args)
+
+    monkeypatch.setattr(pave_core.train.actor, "make_batch", recording)
+    config = ActorConfig.tiny().model_copy(update={"local_offset": 2, "horizon_fractions": (0.5, 1.0)})
+    train_actor(config, trained[0].parent / "features" / ENCODER_FILE, data, tmp_path, steps=6, batch_size=16,
+                lr=1e-3, weight_decay=0.0, warmup_steps=1, label_dropout=0.3, seed=0, log_every=1,
+                curriculum_tasks=["Short"], curriculum_steps=3)
+    assert drawn[:3] == [{"Short"}] * 3 and all(batch == {"Short", "Long"} for batch in drawn[3:])
+
+
+def test_the_base_actor_stage_names_a_curriculum_task_without_demonstrations(trained, tmp_path):
+    features = load_features(open_artifact(trained[0].parent / "features"))
+    params = Params(actor=ActorParams(curriculum_tasks=["Stack"], curriculum_steps=1))
+    with pytest.raises(stages.actor.StageError, match="actor.curriculum_tasks: .*\\['Stack'\\]"):
+        stages.actor.train_into(tmp_path / "actor", 0, params, "c", ActorConfig.tiny(),
+                                [TrainingPart(features, lambda row: "positive")], [None])
+    assert not (tmp_path / "actor").exists()
+
+
+def test_only_the_base_actor_runs_the_curriculum(trained, monkeypatch, tmp_path):
+    demos = open_artifact(trained[0].parent / "features")
+    seen = []
+
+    def capture(*args, **kwargs):
+        seen.append((kwargs["curriculum_tasks"], kwargs["curriculum_steps"]))
+        raise RuntimeError("captured")
+
+    monkeypatch.setattr(stages.actor, "train_actor", capture)
+    params = Params(actor=ActorParams(curriculum_tasks=["Lift"], curriculum_steps=5))
+    lift = load_features(demos)  # the fixture's episodes are Lift's
+    for init_from in (None, SimpleNamespace(path=trained[0])):
+        with pytest.raises(RuntimeError, match="captured"):
+            stages.actor.train_into(tmp_path / f"actor-{init_from is None}", 0, params, "c", ActorConfig.tiny(),
+                                    [TrainingPart(lift, lambda row: "positive")], [demos], init_from=init_from)
+    assert seen == [(["Lift"], 5), ((), 0)]
 
 
 def test_shifted_copies_reach_batches_in_place_of_the_clean_tokens(trained):

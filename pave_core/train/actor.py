@@ -47,6 +47,7 @@ class TrainingSet:
     local_row: torch.Tensor  # (F,) int64, -1 where the pair is invalid
     mh_rows: torch.Tensor  # (F, K) int64, -1 where invalid
     instructions: list[str]  # (F,)
+    tasks: np.ndarray  # (F,) task names
     conditions: list[str]  # (F,) positive / negative / null before dropout
     sample_weight: torch.Tensor  # (F,) relative sampling probability
     normalizer: Normalizer
@@ -153,7 +154,7 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
         chunks=torch.from_numpy(chunks.astype(np.float32)), chunk_mask=torch.from_numpy(mask),
         proprio=torch.from_numpy((cat("proprio") - normalizer.proprio_mean) / normalizer.proprio_std),
         local_row=torch.from_numpy(cat("local_row")), mh_rows=torch.from_numpy(cat("mh_rows")),
-        instructions=[i for p in pieces for i in p["instructions"]],
+        instructions=[i for p in pieces for i in p["instructions"]], tasks=cat("tasks"),
         conditions=[c for p in pieces for c in p["conditions"]],
         sample_weight=torch.from_numpy(cat("weight") / cat("weight").sum()), normalizer=normalizer)
 
@@ -199,6 +200,16 @@ def make_batch(data: TrainingSet, idx: torch.Tensor, tokenizer, config: ActorCon
     return batch
 
 
+def curriculum_weights(data: TrainingSet, tasks: Sequence[str]) -> torch.Tensor:
+    """Sampling weights of a curriculum's first phase: ``data``'s, kept on ``tasks`` and renormalised
+    (so task-balanced weights stay balanced among those tasks)."""
+    missing = sorted(set(tasks) - set(data.tasks.tolist()))
+    if missing:
+        raise ValueError(f"curriculum tasks with no anchor to train on: {missing}")
+    weight = data.sample_weight * torch.from_numpy(np.isin(data.tasks, list(tasks)))
+    return weight / weight.sum()
+
+
 def _learning_rate(step: int, base: float, warmup: int, total: int) -> float:
     if step < warmup:
         return base * (step + 1) / warmup
@@ -208,8 +219,11 @@ def _learning_rate(step: int, base: float, warmup: int, total: int) -> float:
 
 def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_dir: Path, *, steps: int,
                 batch_size: int, lr: float, weight_decay: float, warmup_steps: int, label_dropout: float,
-                seed: int, log_every: int, init_from: Path | None = None) -> list[dict]:
-    """Train and save an actor into ``out_dir``; returns the training log rows."""
+                seed: int, log_every: int, init_from: Path | None = None,
+                curriculum_tasks: Sequence[str] = (), curriculum_steps: int = 0) -> list[dict]:
+    """Train and save an actor into ``out_dir``; returns the training log rows.
+
+    The first ``curriculum_steps`` updates sample only anchors of ``curriculum_tasks``."""
     torch.manual_seed(seed)
     actor = WorldActionActor(config, load_pretrained=init_from is None)
     if init_from is not None:  # later rounds restart from the base actor (sec. 3.3)
@@ -221,12 +235,14 @@ def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_
     parameters = actor.trainable_parameters()
     optimizer = torch.optim.AdamW(parameters, lr=lr, weight_decay=weight_decay)
     generator = torch.Generator().manual_seed(seed)
+    first_phase = curriculum_weights(data, curriculum_tasks) if curriculum_steps > 0 else data.sample_weight
     log = []
     bar = tqdm(range(steps), desc="actor", unit="step", dynamic_ncols=True)
     for step in bar:
         for group in optimizer.param_groups:
             group["lr"] = _learning_rate(step, lr, warmup_steps, steps)
-        idx = torch.multinomial(data.sample_weight, batch_size, replacement=True, generator=generator)
+        weight = first_phase if step < curriculum_steps else data.sample_weight
+        idx = torch.multinomial(weight, batch_size, replacement=True, generator=generator)
         losses = actor.forward_train(make_batch(data, idx, tokenizer, config, generator, label_dropout))
         optimizer.zero_grad(set_to_none=True)
         losses["loss"].backward()
