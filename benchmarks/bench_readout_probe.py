@@ -50,6 +50,12 @@ def _swap_partners(frames: ExpertFrames, rng: np.random.Generator) -> np.ndarray
     return first[other] + np.minimum(frames.step, length[other] - 1)
 
 
+def _probes(x: np.ndarray, frames: ExpertFrames) -> dict:
+    """Held-out R^2 (x, y, z) of the cube position and of the cube-minus-gripper offset from ``x``."""
+    targets = {"object": frames.object_pos, "object_minus_eef": frames.object_pos - frames.eef_pos}
+    return {target: ridge_probe(x, y, frames.episode)["r2"] for target, y in targets.items()}
+
+
 @torch.no_grad()
 def readout(policy: Policy, frames: ExpertFrames, instruction: str, tokens: torch.Tensor, partner: np.ndarray,
             execute: int, seed: int) -> dict:
@@ -78,11 +84,7 @@ def readout(policy: Policy, frames: ExpertFrames, instruction: str, tokens: torc
         base = executed(placeholders, noise)
         change["visual"] += (executed(swapped, noise) - base).pow(2).mean(1).sum(0)
         change["noise"] += (executed(placeholders, other_noise) - base).pow(2).mean(1).sum(0)
-    targets = {"object": frames.object_pos, "object_minus_eef": frames.object_pos - frames.eef_pos}
-    probes = {name: {target: ridge_probe(torch.cat(states).numpy(), y, frames.episode)["r2"]
-                     for target, y in targets.items()}
-              for name, states in hidden.items()}
-    return {"probe": probes,
+    return {"probe": {name: _probes(torch.cat(states).numpy(), frames) for name, states in hidden.items()},
             "visual_sensitivity": [round(float(v), 5) for v in change["visual"] / count],
             "noise_sensitivity": [round(float(v), 5) for v in change["noise"] / count]}
 
@@ -108,9 +110,7 @@ def main() -> None:
     with torch.no_grad():
         tokens = first.encoder.encode_current(torch.from_numpy(frames.agentview), torch.from_numpy(frames.wrist))
     partner = _swap_partners(frames, np.random.default_rng(args.seed))
-    frozen = {target: ridge_probe(tokens.flatten(1).numpy(), y, frames.episode)["r2"]
-              for target, y in {"object": frames.object_pos,
-                                "object_minus_eef": frames.object_pos - frames.eef_pos}.items()}
+    frozen = _probes(tokens.flatten(1).numpy(), frames)
     results = {"task": args.task, "split": "dev", "episodes": args.episodes, "frames": len(partner),
                "execute": args.execute, "frozen_tokens_probe": frozen, "actors": {}}
     print("frozen tokens", json.dumps(frozen), flush=True)
