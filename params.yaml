@@ -37,12 +37,13 @@ actor:
   lambda_local: 0.5
   lambda_mh: 0.5
   use_vision: true
-  steps: 6000
+  steps: 10000
   batch_size: 32
   balance_tasks: true
   action_scaling: zscore
-  curriculum_tasks: []
-  curriculum_steps: 0
+  curriculum_tasks:
+  - Lift
+  curriculum_steps: 4000
   lr: 0.0003
   weight_decay: 0.01
   warmup_steps: 200
@@ -93,3 +94,4 @@ relabel:
   unlabelled: false
 evolve:
   demo_share: 0.75
+  steps: 6000

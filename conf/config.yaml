@@ -57,8 +57,9 @@ actor:
   lambda_mh: 0.5
   # false = the blind control: same model and budget with the visual tokens zeroed.
   use_vision: true
-  # Optimizer updates and batch (paper: 30,000 updates at batch 128 on GPUs).
-  steps: 6000
+  # Optimizer updates of the base actor, curriculum included, and batch (paper: 30,000 updates
+  # at batch 128 on GPUs). Rounds train evolve.steps.
+  steps: 10000
   batch_size: 32
   # Equal share of each batch per task (false: uniform over anchors, so PickPlaceCan's long
   # episodes take 60% of the default demos' batches and Lift 13%).
@@ -67,9 +68,11 @@ actor:
   # Stack's rare yaw turns targets of up to 12 std).
   action_scaling: zscore
   # Task curriculum of the base actor: its first curriculum_steps updates draw only these tasks'
-  # anchors, later ones every task's ([] and 0: none). Later rounds do not repeat it.
-  curriculum_tasks: []
-  curriculum_steps: 0
+  # anchors, later ones every task's ([] and 0: none). Later rounds do not repeat it. Trained on
+  # three tasks from the start, the tiny actor reached 44.7% on Lift (3 seeds); Lift first, 76.0%
+  # (README, "Measured").
+  curriculum_tasks: [Lift]
+  curriculum_steps: 4000
   lr: 3.0e-4
   weight_decay: 0.01
   warmup_steps: 200
@@ -144,3 +147,5 @@ relabel:
 evolve:
   # Share of every actor batch drawn from demonstrations in rounds >= 1 (paper: 3:1 = 0.75).
   demo_share: 0.75
+  # Updates of each round's actor, which restarts from the base actor's weights.
+  steps: 6000

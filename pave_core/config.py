@@ -106,6 +106,9 @@ class RelabelParams(_Section):
 class EvolveActorParams(_Section):
     demo_share: float = Field(default=0.75, gt=0.0, lt=1.0,
                               description="Share of each batch drawn from demonstrations (paper: 3:1).")
+    steps: int = Field(default=6000, ge=1, description=(
+        "Optimizer updates of each round's actor, counted from the base actor's weights (the base "
+        "trains actor.steps)."))
 
 
 class ModelParams(_Section):
@@ -147,7 +150,8 @@ class ActorParams(_Section):
     lambda_local: float = Field(default=0.5, ge=0.0, description="eq. 12 weight of L_local (0 drops it).")
     lambda_mh: float = Field(default=0.5, ge=0.0, description="eq. 12 weight of L_MH (0 drops it).")
     use_vision: bool = Field(default=True, description="False: the blind (proprio-only) control.")
-    steps: int = Field(default=6000, ge=1, description="Optimizer updates (paper: 30,000 on GPUs).")
+    steps: int = Field(default=10000, ge=1, description=(
+        "Optimizer updates of the base actor, curriculum included (paper: 30,000 on GPUs)."))
     batch_size: int = Field(default=32, ge=1)
     balance_tasks: bool = Field(default=True, description=(
         "Give every task an equal share of each batch; False samples anchors uniformly, so tasks with "
@@ -156,13 +160,13 @@ class ActorParams(_Section):
         "Action normalisation of the base actor (later rounds reuse it): per-dimension z-scores, or "
         "[min, max] -> [-1, 1]. Z-scores turn Stack's rare yaw turns (16% of its steps, the only "
         "non-zero yaw of any task) into targets of up to 12 std."))
-    curriculum_tasks: list[str] = Field(default=[], description=(
+    curriculum_tasks: list[str] = Field(default=["Lift"], description=(
         "Tasks the base actor's first `curriculum_steps` updates draw from (task-balanced among them); "
         "later updates draw from every task. Trained on three tasks from the start, the tiny actor "
         "barely reads the cube's position from its visual tokens; started from a Lift-only actor, "
         "multi-task training keeps that reading (README, \"Measured\"). Later rounds restart from the "
-        "base actor and do not repeat it."))
-    curriculum_steps: int = Field(default=0, ge=0, description="Updates of the curriculum's first phase.")
+        "base actor and do not repeat it. [] (with curriculum_steps 0) trains on every task throughout."))
+    curriculum_steps: int = Field(default=4000, ge=0, description="Updates of the curriculum's first phase.")
     lr: float = Field(default=3e-4, gt=0.0)
     weight_decay: float = Field(default=0.01, ge=0.0)
     warmup_steps: int = Field(default=200, ge=0)
@@ -254,7 +258,8 @@ class Params(_Section):
     def _curriculum_tasks_are_trained(self) -> "Params":
         missing = [t for t in self.actor.curriculum_tasks if t not in self.sim.tasks]
         if missing:
-            raise ValueError(f"actor.curriculum_tasks {missing} are not in sim.tasks {self.sim.tasks}")
+            raise ValueError(f"actor.curriculum_tasks {missing} are not in sim.tasks {self.sim.tasks} (no "
+                             "curriculum: actor.curriculum_tasks=[] actor.curriculum_steps=0)")
         return self
 
     @model_validator(mode="after")

@@ -45,14 +45,17 @@ def train_into(dest: Path, round: int, params: Params, config_hash: str, config:
                init_from: Artifact | None = None) -> Path:
     """Train on ``parts`` and publish the actor artifact (weights, tokenizer, normaliser, log).
 
-    Only the base actor (trained from scratch) runs params.actor's task curriculum."""
+    The base actor (trained from scratch) trains params.actor.steps updates, its task curriculum
+    included; a later round's (``init_from``, the base) trains params.evolve.steps without it."""
     demos = inputs[0]
     torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
     data = build_training_set(parts, config.horizon_fractions, config.chunk_size, normalizer,
                               balance_tasks=params.actor.balance_tasks, action_scaling=params.actor.action_scaling)
     hp = params.actor
-    # later rounds start from the base actor, which has been through the curriculum already
-    curriculum_tasks, curriculum_steps = (hp.curriculum_tasks, hp.curriculum_steps) if init_from is None else ((), 0)
+    if init_from is None:
+        steps, curriculum_tasks, curriculum_steps = hp.steps, hp.curriculum_tasks, hp.curriculum_steps
+    else:  # the base actor has been through the curriculum already
+        steps, curriculum_tasks, curriculum_steps = params.evolve.steps, (), 0
     if curriculum_steps:
         try:
             curriculum_weights(data, curriculum_tasks)
@@ -61,7 +64,7 @@ def train_into(dest: Path, round: int, params: Params, config_hash: str, config:
     version = hashlib.sha256(":".join([config_hash] + [a.hash for a in inputs]).encode()).hexdigest()[:12]
     with ArtifactWriter(dest, kind="actor", stage="actor", round=round, config_hash=config_hash,
                         inputs=inputs, policy_version=f"actor-r{round}-{version}") as tmp:
-        log = train_actor(config, demos.file(ENCODER_FILE), data, tmp, steps=hp.steps, batch_size=hp.batch_size,
+        log = train_actor(config, demos.file(ENCODER_FILE), data, tmp, steps=steps, batch_size=hp.batch_size,
                           lr=hp.lr, weight_decay=hp.weight_decay, warmup_steps=hp.warmup_steps,
                           label_dropout=hp.label_dropout, seed=hp.seed, log_every=hp.log_every,
                           init_from=init_from.path if init_from is not None else None,

@@ -33,13 +33,16 @@ def test_unknown_task_is_named():
 
 
 def test_curriculum_needs_both_settings_known_trained_tasks_and_a_second_phase():
-    assert parse_params({"actor": {"curriculum_tasks": ["Lift"], "curriculum_steps": 10}}).actor.curriculum_steps == 10
-    assert "go together" in _error({"actor": {"curriculum_tasks": ["Lift"]}})
-    assert "go together" in _error({"actor": {"curriculum_steps": 10}})
-    assert "must be below steps" in _error({"actor": {"curriculum_tasks": ["Lift"], "curriculum_steps": 6000}})
+    assert parse_params({"actor": {"curriculum_tasks": ["Stack"], "curriculum_steps": 10}}).actor.curriculum_steps == 10
+    assert parse_params({"actor": {"curriculum_tasks": [], "curriculum_steps": 0}}).actor.curriculum_tasks == []
+    assert "go together" in _error({"actor": {"curriculum_tasks": []}})
+    assert "go together" in _error({"actor": {"curriculum_steps": 0}})
+    assert "must be below steps" in _error({"actor": {"curriculum_steps": 10000}})
     assert "unknown task 'Lfit'" in _error({"actor": {"curriculum_tasks": ["Lfit"], "curriculum_steps": 10}})
     message = _error({"sim": {"tasks": ["Lift"]}, "actor": {"curriculum_tasks": ["Stack"], "curriculum_steps": 10}})
     assert "['Stack'] are not in sim.tasks" in message
+    # the default curriculum puts Lift first: a task list without Lift says how to turn it off
+    assert "actor.curriculum_tasks=[]" in _error({"sim": {"tasks": ["Stack"]}})
 
 
 def test_bad_files(tmp_path):

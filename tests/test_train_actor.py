@@ -8,7 +8,7 @@ import torch
 from safetensors import safe_open
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
-from pave_core.config import ActorParams, Params
+from pave_core.config import ActorParams, EvolveActorParams, Params
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
@@ -173,22 +173,23 @@ def test_the_base_actor_stage_names_a_curriculum_task_without_demonstrations(tra
     assert not (tmp_path / "actor").exists()
 
 
-def test_only_the_base_actor_runs_the_curriculum(trained, monkeypatch, tmp_path):
+def test_only_the_base_actor_runs_the_curriculum_and_rounds_train_evolve_steps(trained, monkeypatch, tmp_path):
     demos = open_artifact(trained[0].parent / "features")
     seen = []
 
     def capture(*args, **kwargs):
-        seen.append((kwargs["curriculum_tasks"], kwargs["curriculum_steps"]))
+        seen.append((kwargs["steps"], kwargs["curriculum_tasks"], kwargs["curriculum_steps"]))
         raise RuntimeError("captured")
 
     monkeypatch.setattr(stages.actor, "train_actor", capture)
-    params = Params(actor=ActorParams(curriculum_tasks=["Lift"], curriculum_steps=5))
+    params = Params(actor=ActorParams(steps=9, curriculum_tasks=["Lift"], curriculum_steps=5),
+                    evolve=EvolveActorParams(steps=4))
     lift = load_features(demos)  # the fixture's episodes are Lift's
     for init_from in (None, SimpleNamespace(path=trained[0])):
         with pytest.raises(RuntimeError, match="captured"):
             stages.actor.train_into(tmp_path / f"actor-{init_from is None}", 0, params, "c", ActorConfig.tiny(),
                                     [TrainingPart(lift, lambda row: "positive")], [demos], init_from=init_from)
-    assert seen == [(["Lift"], 5), ((), 0)]
+    assert seen == [(9, ["Lift"], 5), (4, (), 0)]
 
 
 def test_shifted_copies_reach_batches_in_place_of_the_clean_tokens(trained):

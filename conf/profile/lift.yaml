@@ -6,6 +6,12 @@ sim:
 
 actor:
   steps: 4000
+  # one task: nothing to put first
+  curriculum_tasks: []
+  curriculum_steps: 0
+
+evolve:
+  steps: 4000
 
 collect_rollouts:
   episodes_per_task: 24

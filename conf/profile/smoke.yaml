@@ -13,8 +13,13 @@ collect_demo:
 
 actor:
   steps: 40
+  curriculum_tasks: [Lift]
+  curriculum_steps: 10
   warmup_steps: 5
   log_every: 10
+
+evolve:
+  steps: 40
 
 evaluate:
   episodes_per_task: 1
