@@ -68,9 +68,9 @@ actor:
   # Stack's rare yaw turns targets of up to 12 std).
   action_scaling: zscore
   # Task curriculum of the base actor: its first curriculum_steps updates draw only these tasks'
-  # anchors, later ones every task's ([] and 0: none). Later rounds do not repeat it. Trained on
-  # three tasks from the start, the tiny actor reached 44.7% on Lift (3 seeds); Lift first, 76.0%
-  # (README, "Measured").
+  # anchors, later ones every task's ([] and 0: none). Later rounds do not repeat it. Why Lift
+  # first: trained on three tasks from the start, the tiny actor barely uses its visual tokens on
+  # Lift (README, "Measured", where the success figures live).
   curriculum_tasks: [Lift]
   curriculum_steps: 4000
   lr: 3.0e-4
