@@ -6,6 +6,7 @@ import math
 
 import torch
 from torch import Tensor, nn
+from torch.nn import functional as F
 
 from pave_core.models.config import ActionExpertConfig
 
@@ -66,12 +67,38 @@ class _DiTBlock(nn.Module):
         nn.init.zeros_(self.ada_ln.weight)
         nn.init.zeros_(self.ada_ln.bias)
 
-    def forward(self, x: Tensor, cond: Tensor, context: Tensor) -> Tensor:
+    def context_keys_values(self, context: Tensor) -> tuple[Tensor, Tensor]:
+        """The cross-attention's keys and values of [M_t; q_t], (B, heads, P+1, d_head) each.
+
+        They depend on the context only, so the sampler computes them once per chunk instead of
+        once per Euler step. The projections are cross_attn's own packed weights (checkpoints keep
+        nn.MultiheadAttention's names), applied in its sequence-first layout so that values and
+        gradients are bit-identical to calling it: actors trained before this split reproduce.
+        """
+        width = self.cross_attn.embed_dim
+        keys, values = F.linear(context.transpose(0, 1), self.cross_attn.in_proj_weight[width:],
+                                self.cross_attn.in_proj_bias[width:]).chunk(2, dim=-1)
+        return self._split_heads(keys), self._split_heads(values)
+
+    def _split_heads(self, x: Tensor) -> Tensor:
+        """(L, B, width) -> (B, heads, L, d_head)."""
+        length, batch, width = x.shape
+        heads = self.cross_attn.num_heads
+        return x.reshape(length, batch * heads, width // heads).transpose(0, 1).view(batch, heads, length, -1)
+
+    def _cross_attend(self, h: Tensor, keys: Tensor, values: Tensor) -> Tensor:
+        batch, length, width = h.shape
+        queries = self._split_heads(F.linear(h.transpose(0, 1), self.cross_attn.in_proj_weight[:width],
+                                             self.cross_attn.in_proj_bias[:width]))
+        attended = F.scaled_dot_product_attention(queries, keys, values)
+        attended = attended.permute(2, 0, 1, 3).reshape(length * batch, width)
+        return self.cross_attn.out_proj(attended).view(length, batch, width).transpose(0, 1)
+
+    def forward(self, x: Tensor, cond: Tensor, context_kv: tuple[Tensor, Tensor]) -> Tensor:
         shift_a, scale_a, gate_a, shift_m, scale_m, gate_m = self.ada_ln(cond).unsqueeze(1).chunk(6, dim=-1)
         h = _modulate(self.norm_self(x), shift_a, scale_a)
         x = x + gate_a * self.self_attn(h, h, h, need_weights=False)[0]
-        h = self.norm_cross(x)
-        x = x + self.cross_attn(h, context, context, need_weights=False)[0]
+        x = x + self._cross_attend(self.norm_cross(x), *context_kv)
         h = _modulate(self.norm_mlp(x), shift_m, scale_m)
         return x + gate_m * self.mlp(h)
 
@@ -99,16 +126,24 @@ class ActionExpert(nn.Module):
             nn.init.zeros_(layer.weight)
             nn.init.zeros_(layer.bias)
 
-    def forward(self, x_tau: Tensor, tau: Tensor, placeholders: Tensor, proprio: Tensor) -> Tensor:
-        """x_tau (B,H,A), tau (B,), M_t (B,P,d_l), q_t (B,proprio) -> velocity (B,H,A)."""
+    def context(self, placeholders: Tensor, proprio: Tensor) -> list[tuple[Tensor, Tensor]]:
+        """Every block's cross-attention keys and values of [M_t; q_t]: fixed across Euler steps."""
+        tokens = torch.cat([self.context_in(placeholders), self.proprio_in(proprio).unsqueeze(1)], dim=1)
+        return [block.context_keys_values(tokens) for block in self.blocks]
+
+    def velocity(self, x_tau: Tensor, tau: Tensor, context: list[tuple[Tensor, Tensor]]) -> Tensor:
+        """u_theta at (x_tau, tau) given `context(M_t, q_t)`: x_tau (B,H,A), tau (B,) -> (B,H,A)."""
         # time_mlp ends in SiLU: every adaLN projection reads SiLU(c), as in DiT.
         cond = self.time_mlp(sinusoidal_embedding(tau, self.width).to(x_tau.dtype))
-        context = torch.cat([self.context_in(placeholders), self.proprio_in(proprio).unsqueeze(1)], dim=1)
         x = self.action_in(x_tau) + self.step_pos
-        for block in self.blocks:
-            x = block(x, cond, context)
+        for block, context_kv in zip(self.blocks, context):
+            x = block(x, cond, context_kv)
         shift, scale = self.ada_ln_out(cond).unsqueeze(1).chunk(2, dim=-1)
         return self.action_out(_modulate(self.norm_out(x), shift, scale))
+
+    def forward(self, x_tau: Tensor, tau: Tensor, placeholders: Tensor, proprio: Tensor) -> Tensor:
+        """x_tau (B,H,A), tau (B,), M_t (B,P,d_l), q_t (B,proprio) -> velocity (B,H,A)."""
+        return self.velocity(x_tau, tau, self.context(placeholders, proprio))
 
 
 @torch.no_grad()
@@ -117,13 +152,15 @@ def sample_actions(
 ) -> Tensor:
     """Euler integration of dx/dtau = u_theta from tau=0 (noise) to tau=1 (the action chunk).
 
-    M_t and q_t are fixed across steps: the backbone runs once per chunk.
+    M_t and q_t are fixed across steps: the backbone runs once per chunk, and the action expert's
+    cross-attention keys and values of them are computed once too.
     """
     batch = placeholders.shape[0]
     shape = (batch, expert.step_pos.shape[1], expert.action_out.out_features)
     x = torch.randn(shape, device=placeholders.device, dtype=placeholders.dtype) if noise is None else noise
     dt = 1.0 / num_steps
+    context = expert.context(placeholders, proprio)
     for step in range(num_steps):
         tau = torch.full((batch,), step * dt, device=x.device, dtype=x.dtype)
-        x = x + dt * expert(x, tau, placeholders, proprio)
+        x = x + dt * expert.velocity(x, tau, context)
     return x

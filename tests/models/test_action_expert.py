@@ -1,0 +1,47 @@
+"""The action expert's cross-attention keys/values are computed once per chunk; these tests pin
+that this changes no number, in training (values and gradients) or in the Euler sampler."""
+
+import pytest
+import torch
+
+from pave_core.models import ActionExpert, sample_actions
+from pave_core.models.config import ActionExpertConfig
+
+BATCH, PLACEHOLDERS, CONTEXT_DIM, PROPRIO_DIM = 3, 5, 24, 9
+
+
+@pytest.fixture
+def expert() -> ActionExpert:
+    torch.manual_seed(0)
+    expert = ActionExpert(ActionExpertConfig(num_layers=2, hidden_size=32, num_heads=4), 20, 7, CONTEXT_DIM, PROPRIO_DIM)
+    with torch.no_grad():  # adaLN-zero and the zero output layer would make every output 0
+        for parameter in expert.parameters():
+            parameter.add_(torch.randn_like(parameter) * 0.1)
+    return expert
+
+
+def test_cross_attention_is_bit_identical_to_multihead_attention(expert):
+    block = expert.blocks[0]
+    h = torch.randn(BATCH, 20, 32, requires_grad=True)
+    context = torch.randn(BATCH, PLACEHOLDERS + 1, 32, requires_grad=True)
+    reference = block.cross_attn(h, context, context, need_weights=False)[0]
+    split = block._cross_attend(h, *block.context_keys_values(context))
+    assert torch.equal(split, reference)
+
+    weights = (block.cross_attn.in_proj_weight, block.cross_attn.out_proj.weight, h, context)
+    reference_grads = torch.autograd.grad(reference.square().sum(), weights)
+    split_grads = torch.autograd.grad(split.square().sum(), weights)
+    assert all(torch.equal(a, b) for a, b in zip(split_grads, reference_grads))
+
+
+def test_sampler_computing_the_context_once_equals_euler_steps_over_forward(expert):
+    expert.eval()
+    placeholders, proprio = torch.randn(BATCH, PLACEHOLDERS, CONTEXT_DIM), torch.randn(BATCH, PROPRIO_DIM)
+    noise = torch.randn(BATCH, 20, 7)
+    x = noise.clone()
+    with torch.no_grad():
+        for step in range(4):
+            x = x + 0.25 * expert(x, torch.full((BATCH,), step * 0.25), placeholders, proprio)
+    chunk = sample_actions(expert, placeholders, proprio, num_steps=4, noise=noise)
+    assert torch.equal(chunk, x)
+    assert chunk.abs().sum() > 0
