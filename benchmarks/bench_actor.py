@@ -4,7 +4,7 @@ frozen features. Writes JSON (default benchmarks/results/actor.json).
 
 - latency: ``load_policy(...).act`` at batch 1 (4 Euler steps, backbone once), p50/p95 over
   ``--calls`` calls after warm-up, for an actor trained with lambda_local = lambda_MH = 0.5 and one
-  with both 0, calls interleaved so machine noise hits both alike; their ratio is the online cost
+  with both 0, in alternating blocks of 10 calls so machine noise hits both alike; their ratio is the online cost
   of the auxiliary branches (the predictors are never loaded, so it should be ~1.0).
 - parameters: online and offline-only counts (the paper's Table 5 columns).
 - training throughput: optimizer steps/s of eq. 12 at the default batch with cached features
@@ -61,6 +61,9 @@ def _saved_actor(config: ActorConfig, directory: Path) -> Path:
     return directory
 
 
+_BLOCK = 10
+
+
 def latency(calls: int, warmup: int) -> dict:
     config = ActorConfig.tiny()
     with tempfile.TemporaryDirectory() as tmp:
@@ -70,12 +73,16 @@ def latency(calls: int, warmup: int) -> dict:
         with_aux_counts = parameter_counts(WorldActionActor(config, load_pretrained=False))
     observation = _Observation(np.random.default_rng(0), config.encoder.crop_size)
     times: dict[str, list[float]] = {"full": [], "plain": []}
-    for i in range(warmup + calls):
-        for name, policy in (("full", full), ("plain", plain)) if i % 2 == 0 else (("plain", plain), ("full", full)):
-            start = time.perf_counter()
-            policy.act(observation, "lift the red cube")
-            if i >= warmup:
-                times[name].append((time.perf_counter() - start) * 1000)
+    # Blocks of calls to one policy, alternating which goes first: machine noise hits both alike,
+    # while each block runs warm as a deployed policy does (switching every call adds cache misses).
+    for block in range((warmup + calls) // _BLOCK):
+        pair = (("full", full), ("plain", plain))
+        for name, policy in pair if block % 2 == 0 else pair[::-1]:
+            for _ in range(_BLOCK):
+                start = time.perf_counter()
+                policy.act(observation, "lift the red cube")
+                if block * _BLOCK >= warmup:
+                    times[name].append((time.perf_counter() - start) * 1000)
 
     return {
         "calls": calls, "threads": torch.get_num_threads(),
