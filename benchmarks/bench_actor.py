@@ -4,8 +4,10 @@ frozen features. Writes JSON (default benchmarks/results/actor.json).
 
 - latency: ``load_policy(...).act`` at batch 1 (4 Euler steps, backbone once), p50/p95 over
   ``--calls`` calls after warm-up, for an actor trained with lambda_local = lambda_MH = 0.5 and one
-  with both 0, in alternating blocks of 10 calls so machine noise hits both alike; their ratio is the online cost
-  of the auxiliary branches (the predictors are never loaded, so it should be ~1.0).
+  with both 0, in alternating blocks of 10 calls so machine noise hits both alike. Their ratio is
+  the online cost of the auxiliary branches (the predictors are never loaded, so it should be
+  ~1.0), also given as the median over block pairs of the two blocks' median ratio, which slow
+  drift of the machine leaves alone.
 - parameters: online and offline-only counts (the paper's Table 5 columns).
 - training throughput: optimizer steps/s of eq. 12 at the default batch with cached features
   (what the actor stage does) versus running the frozen encoder on the raw frames in every step
@@ -73,6 +75,7 @@ def latency(calls: int, warmup: int) -> dict:
         with_aux_counts = parameter_counts(WorldActionActor(config, load_pretrained=False))
     observation = _Observation(np.random.default_rng(0), config.encoder.crop_size)
     times: dict[str, list[float]] = {"full": [], "plain": []}
+    block_ratios = []
     # Blocks of calls to one policy, alternating which goes first: machine noise hits both alike,
     # while each block runs warm as a deployed policy does (switching every call adds cache misses).
     for block in range((warmup + calls) // _BLOCK):
@@ -83,11 +86,14 @@ def latency(calls: int, warmup: int) -> dict:
                 policy.act(observation, "lift the red cube")
                 if block * _BLOCK >= warmup:
                     times[name].append((time.perf_counter() - start) * 1000)
+        if block * _BLOCK >= warmup:  # the two blocks just run saw the same minute of the machine
+            block_ratios.append(statistics.median(times["full"][-_BLOCK:]) / statistics.median(times["plain"][-_BLOCK:]))
 
     return {
         "calls": calls, "threads": torch.get_num_threads(),
         "actor_lambda_0.5": latency_summary(times["full"]), "actor_lambda_0": latency_summary(times["plain"]),
         "p50_ratio_aux_over_plain": round(statistics.median(times["full"]) / statistics.median(times["plain"]), 4),
+        "paired_block_ratio_aux_over_plain": round(statistics.median(block_ratios), 4),
         "online_parameters": {"lambda_0.5": full.online_parameters, "lambda_0": plain.online_parameters},
         "offline_only_parameters": {"lambda_0.5": full.offline_only_parameters,
                                     "lambda_0": plain.offline_only_parameters},
@@ -148,7 +154,7 @@ def linear_probe(episodes: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/actor.json"))
-    parser.add_argument("--calls", type=int, default=200)
+    parser.add_argument("--calls", type=int, default=400)
     parser.add_argument("--train-steps", type=int, default=30)
     parser.add_argument("--probe-episodes", type=int, default=40)
     args = parser.parse_args()

@@ -4,7 +4,7 @@ Loads the frozen encoder, projector, LoRA backbone, placeholders and flow action
 nothing else: the local and multi-horizon predictors are neither built nor read from the
 checkpoint, and no paired-future encoder or critic exists here. The condition is fixed (positive
 by default, sec. 3.3) and the chunk is sampled with the configured Euler steps (4), the backbone
-running once per chunk.
+running once per chunk; the flow-time conditioning of those steps is computed once at load.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from safetensors import safe_open
 
+from pave_core.models.action_expert import euler_time_conditions
 from pave_core.models.actor import CONFIG_FILE, WEIGHTS_FILE, WorldActionActor, parameter_counts
 from pave_core.models.config import ActorConfig
 from pave_core.models.tokenizer import Condition, load_tokenizer, tokenize_prompts
@@ -30,6 +31,8 @@ class Policy:
         self.actor, self.tokenizer, self.normalizer = actor.eval(), tokenizer, normalizer
         self.condition = condition
         self.generator = torch.Generator().manual_seed(seed)
+        with torch.no_grad():  # fixed weights and Euler grid: computed once, not once per chunk
+            self._time_conditions = euler_time_conditions(actor.action_expert, actor.config.num_flow_steps)
         self._prompts: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
         counts = parameter_counts(actor)
         self.online_parameters = counts["online"]
@@ -49,7 +52,8 @@ class Policy:
         noise = torch.randn((1, config.chunk_size, config.action_dim), generator=self.generator)
         chunk = self.actor.act(torch.from_numpy(np.ascontiguousarray(observation.agentview))[None],
                                torch.from_numpy(np.ascontiguousarray(observation.wrist))[None],
-                               torch.from_numpy(proprio)[None], *self._prompt(instruction), noise=noise)
+                               torch.from_numpy(proprio)[None], *self._prompt(instruction), noise=noise,
+                               time_conditions=self._time_conditions)
         return np.clip(chunk[0].numpy() * n.action_std + n.action_mean, -1.0, 1.0)
 
 

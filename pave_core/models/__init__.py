@@ -1,6 +1,12 @@
 """PAVE world-action actor: frozen V-JEPA 2 + LoRA Qwen2 + flow-matching DiT (paper section 3.1)."""
 
-from pave_core.models.action_expert import ActionExpert, flow_interpolate, flow_matching_loss, sample_actions
+from pave_core.models.action_expert import (
+    ActionExpert,
+    euler_time_conditions,
+    flow_interpolate,
+    flow_matching_loss,
+    sample_actions,
+)
 from pave_core.models.actor import (
     ActorBatch,
     WorldActionActor,
@@ -39,6 +45,7 @@ __all__ = [
     "actor_loss",
     "build_word_tokenizer",
     "check_vjepa2_checkpoint",
+    "euler_time_conditions",
     "flow_interpolate",
     "flow_matching_loss",
     "format_prompt",

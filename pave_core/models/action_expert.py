@@ -32,6 +32,10 @@ def flow_matching_loss(pred_velocity: Tensor, target_velocity: Tensor, action_ma
     return (per_step * mask).sum() / mask.sum().clamp(min=1.0)
 
 
+# Per block (shift, scale, gate) x (self-attention, MLP), then the output layer's (shift, scale).
+TimeCondition = tuple[list[tuple[Tensor, ...]], tuple[Tensor, Tensor]]
+
+
 def sinusoidal_embedding(tau: Tensor, dim: int, max_period: float = 10000.0) -> Tensor:
     """Sinusoidal features of the flow time; tau in [0, 1] is scaled by 1000 so the frequencies
     span the range DiT uses for integer diffusion steps."""
@@ -94,8 +98,12 @@ class _DiTBlock(nn.Module):
         attended = attended.permute(2, 0, 1, 3).reshape(length * batch, width)
         return self.cross_attn.out_proj(attended).view(length, batch, width).transpose(0, 1)
 
-    def forward(self, x: Tensor, cond: Tensor, context_kv: tuple[Tensor, Tensor]) -> Tensor:
-        shift_a, scale_a, gate_a, shift_m, scale_m, gate_m = self.ada_ln(cond).unsqueeze(1).chunk(6, dim=-1)
+    def modulation(self, cond: Tensor) -> tuple[Tensor, ...]:
+        """adaLN-zero shift/scale/gate of the self-attention and of the MLP, each (B, 1, width)."""
+        return self.ada_ln(cond).unsqueeze(1).chunk(6, dim=-1)
+
+    def forward(self, x: Tensor, modulation: tuple[Tensor, ...], context_kv: tuple[Tensor, Tensor]) -> Tensor:
+        shift_a, scale_a, gate_a, shift_m, scale_m, gate_m = modulation
         h = _modulate(self.norm_self(x), shift_a, scale_a)
         x = x + gate_a * self.self_attn(h, h, h, need_weights=False)[0]
         x = x + self._cross_attend(self.norm_cross(x), *context_kv)
@@ -131,36 +139,57 @@ class ActionExpert(nn.Module):
         tokens = torch.cat([self.context_in(placeholders), self.proprio_in(proprio).unsqueeze(1)], dim=1)
         return [block.context_keys_values(tokens) for block in self.blocks]
 
-    def velocity(self, x_tau: Tensor, tau: Tensor, context: list[tuple[Tensor, Tensor]]) -> Tensor:
-        """u_theta at (x_tau, tau) given `context(M_t, q_t)`: x_tau (B,H,A), tau (B,) -> (B,H,A)."""
+    def time_condition(self, tau: Tensor) -> TimeCondition:
+        """Every adaLN modulation at flow time tau (B,): each block's, then the output layer's."""
         # time_mlp ends in SiLU: every adaLN projection reads SiLU(c), as in DiT.
-        cond = self.time_mlp(sinusoidal_embedding(tau, self.width).to(x_tau.dtype))
+        cond = self.time_mlp(sinusoidal_embedding(tau, self.width).to(self.step_pos.dtype))
+        return [block.modulation(cond) for block in self.blocks], self.ada_ln_out(cond).unsqueeze(1).chunk(2, dim=-1)
+
+    def velocity(self, x_tau: Tensor, time_condition: TimeCondition, context: list[tuple[Tensor, Tensor]]) -> Tensor:
+        """u_theta at x_tau (B,H,A) given `time_condition(tau)` and `context(M_t, q_t)` -> (B,H,A)."""
+        block_modulations, (shift, scale) = time_condition
         x = self.action_in(x_tau) + self.step_pos
-        for block, context_kv in zip(self.blocks, context):
-            x = block(x, cond, context_kv)
-        shift, scale = self.ada_ln_out(cond).unsqueeze(1).chunk(2, dim=-1)
+        for block, modulation, context_kv in zip(self.blocks, block_modulations, context):
+            x = block(x, modulation, context_kv)
         return self.action_out(_modulate(self.norm_out(x), shift, scale))
 
     def forward(self, x_tau: Tensor, tau: Tensor, placeholders: Tensor, proprio: Tensor) -> Tensor:
         """x_tau (B,H,A), tau (B,), M_t (B,P,d_l), q_t (B,proprio) -> velocity (B,H,A)."""
-        return self.velocity(x_tau, tau, self.context(placeholders, proprio))
+        return self.velocity(x_tau, self.time_condition(tau), self.context(placeholders, proprio))
+
+
+def euler_time_conditions(expert: ActionExpert, num_steps: int, batch: int = 1) -> list[TimeCondition]:
+    """The time conditioning of each Euler step, tau = 0, 1/n, ..., (n-1)/n.
+
+    It depends on the weights only, so a deployed policy computes it once, not once per chunk.
+    """
+    dtype, device = expert.step_pos.dtype, expert.step_pos.device
+    return [expert.time_condition(torch.full((batch,), step / num_steps, device=device, dtype=dtype))
+            for step in range(num_steps)]
 
 
 @torch.no_grad()
 def sample_actions(
-    expert: ActionExpert, placeholders: Tensor, proprio: Tensor, num_steps: int = 4, noise: Tensor | None = None
+    expert: ActionExpert,
+    placeholders: Tensor,
+    proprio: Tensor,
+    num_steps: int = 4,
+    noise: Tensor | None = None,
+    time_conditions: list[TimeCondition] | None = None,
 ) -> Tensor:
     """Euler integration of dx/dtau = u_theta from tau=0 (noise) to tau=1 (the action chunk).
 
     M_t and q_t are fixed across steps: the backbone runs once per chunk, and the action expert's
-    cross-attention keys and values of them are computed once too.
+    cross-attention keys and values of them are computed once too. `time_conditions` (from
+    `euler_time_conditions`, for this batch size) replaces `num_steps` when given.
     """
     batch = placeholders.shape[0]
     shape = (batch, expert.step_pos.shape[1], expert.action_out.out_features)
     x = torch.randn(shape, device=placeholders.device, dtype=placeholders.dtype) if noise is None else noise
-    dt = 1.0 / num_steps
+    if time_conditions is None:
+        time_conditions = euler_time_conditions(expert, num_steps, batch)
     context = expert.context(placeholders, proprio)
-    for step in range(num_steps):
-        tau = torch.full((batch,), step * dt, device=x.device, dtype=x.dtype)
-        x = x + dt * expert.velocity(x, tau, context)
+    dt = 1.0 / len(time_conditions)
+    for time_condition in time_conditions:
+        x = x + dt * expert.velocity(x, time_condition, context)
     return x

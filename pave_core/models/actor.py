@@ -9,7 +9,13 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import Tensor, nn
 
-from pave_core.models.action_expert import ActionExpert, flow_interpolate, flow_matching_loss, sample_actions
+from pave_core.models.action_expert import (
+    ActionExpert,
+    TimeCondition,
+    flow_interpolate,
+    flow_matching_loss,
+    sample_actions,
+)
 from pave_core.models.backbone import WorldActionBackbone
 from pave_core.models.config import ActorConfig
 from pave_core.models.encoder import FrozenVisualEncoder
@@ -96,6 +102,7 @@ class WorldActionActor(nn.Module):
         prompt_ids: Tensor,
         prompt_mask: Tensor,
         noise: Tensor | None = None,
+        time_conditions: list[TimeCondition] | None = None,
     ) -> Tensor:
         """Deployment: uint8 views (B,H,W,3) -> normalised chunk (B, H, A).
 
@@ -104,7 +111,8 @@ class WorldActionActor(nn.Module):
         """
         tokens = self._visual_input(self.encoder.encode_current(agentview, wrist))
         _, placeholders = self.backbone(tokens, prompt_ids, prompt_mask)
-        return sample_actions(self.action_expert, placeholders, proprio, self.config.num_flow_steps, noise)
+        return sample_actions(self.action_expert, placeholders, proprio, self.config.num_flow_steps, noise,
+                              time_conditions)
 
     def _visual_input(self, tokens: Tensor) -> Tensor:
         # The blind control (proprio-only) keeps the architecture and sees constant visual tokens.

@@ -1,10 +1,11 @@
-"""The action expert's cross-attention keys/values are computed once per chunk; these tests pin
-that this changes no number, in training (values and gradients) or in the Euler sampler."""
+"""The action expert's cross-attention keys/values are computed once per chunk and a deployed
+policy's flow-time conditioning once at load; these tests pin that this changes no number, in
+training (values and gradients) or in the Euler sampler."""
 
 import pytest
 import torch
 
-from pave_core.models import ActionExpert, sample_actions
+from pave_core.models import ActionExpert, euler_time_conditions, sample_actions
 from pave_core.models.config import ActionExpertConfig
 
 BATCH, PLACEHOLDERS, CONTEXT_DIM, PROPRIO_DIM = 3, 5, 24, 9
@@ -34,7 +35,7 @@ def test_cross_attention_is_bit_identical_to_multihead_attention(expert):
     assert all(torch.equal(a, b) for a, b in zip(split_grads, reference_grads))
 
 
-def test_sampler_computing_the_context_once_equals_euler_steps_over_forward(expert):
+def test_sampler_computing_context_and_time_conditioning_once_equals_euler_steps_over_forward(expert):
     expert.eval()
     placeholders, proprio = torch.randn(BATCH, PLACEHOLDERS, CONTEXT_DIM), torch.randn(BATCH, PROPRIO_DIM)
     noise = torch.randn(BATCH, 20, 7)
@@ -43,5 +44,8 @@ def test_sampler_computing_the_context_once_equals_euler_steps_over_forward(expe
         for step in range(4):
             x = x + 0.25 * expert(x, torch.full((BATCH,), step * 0.25), placeholders, proprio)
     chunk = sample_actions(expert, placeholders, proprio, num_steps=4, noise=noise)
-    assert torch.equal(chunk, x)
+    with torch.no_grad():
+        precomputed = euler_time_conditions(expert, 4, batch=BATCH)
+    reused = [sample_actions(expert, placeholders, proprio, noise=noise, time_conditions=precomputed) for _ in range(2)]
     assert chunk.abs().sum() > 0
+    assert all(torch.equal(c, x) for c in (chunk, *reused))
