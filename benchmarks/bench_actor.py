@@ -78,8 +78,8 @@ def latency(calls: int, warmup: int) -> dict:
     block_ratios = []
     # Blocks of calls to one policy, alternating which goes first: machine noise hits both alike,
     # while each block runs warm as a deployed policy does (switching every call adds cache misses).
+    pair = (("full", full), ("plain", plain))
     for block in range((warmup + calls) // _BLOCK):
-        pair = (("full", full), ("plain", plain))
         for name, policy in pair if block % 2 == 0 else pair[::-1]:
             for _ in range(_BLOCK):
                 start = time.perf_counter()

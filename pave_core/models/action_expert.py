@@ -79,10 +79,12 @@ class _DiTBlock(nn.Module):
         nn.MultiheadAttention's names), applied in its sequence-first layout so that values and
         gradients are bit-identical to calling it: actors trained before this split reproduce.
         """
-        width = self.cross_attn.embed_dim
-        keys, values = F.linear(context.transpose(0, 1), self.cross_attn.in_proj_weight[width:],
-                                self.cross_attn.in_proj_bias[width:]).chunk(2, dim=-1)
+        keys, values = self._in_projection(context, slice(self.cross_attn.embed_dim, None)).chunk(2, dim=-1)
         return self._split_heads(keys), self._split_heads(values)
+
+    def _in_projection(self, x: Tensor, rows: slice) -> Tensor:
+        """x (B, L, width) through `rows` of cross_attn's packed in_proj -> (L, B, rows)."""
+        return F.linear(x.transpose(0, 1), self.cross_attn.in_proj_weight[rows], self.cross_attn.in_proj_bias[rows])
 
     def _split_heads(self, x: Tensor) -> Tensor:
         """(L, B, width) -> (B, heads, L, d_head)."""
@@ -92,8 +94,7 @@ class _DiTBlock(nn.Module):
 
     def _cross_attend(self, h: Tensor, keys: Tensor, values: Tensor) -> Tensor:
         batch, length, width = h.shape
-        queries = self._split_heads(F.linear(h.transpose(0, 1), self.cross_attn.in_proj_weight[:width],
-                                             self.cross_attn.in_proj_bias[:width]))
+        queries = self._split_heads(self._in_projection(h, slice(None, width)))
         attended = F.scaled_dot_product_attention(queries, keys, values)
         attended = attended.permute(2, 0, 1, 3).reshape(length * batch, width)
         return self.cross_attn.out_proj(attended).view(length, batch, width).transpose(0, 1)
