@@ -10,7 +10,7 @@ two CPU cores can afford) and prefixes its name with the profile, so both tables
 (e.g. `--setting rounds=1 --target evaluate@1`: one evolution round, no robustness suite).
 A seed sets every trained part's seed (actor, critic, rollout noise); the held-out manifest is
 fixed. `--target evaluate_base` queues only the base-actor stages (the `base` rows). The table
-shows mean ± sample standard deviation over the seeds found, and how many were found.
+shows which seeds were found, the mean ± sample standard deviation over them, and each seed's mean.
 """
 
 from __future__ import annotations
@@ -85,21 +85,23 @@ def tabulate(ablations: list[dict], exp_show: list[dict], seeds: list[int], prof
              kinds: tuple[str, ...] = ("base", "last")) -> str:
     runs = experiments(exp_show)
     tasks = sorted({t for run in runs.values() for m in run["metrics"].values() for t in m.get("success_rate", {})})
-    lines = ["| row | experiment | seeds | mean % | " + " | ".join(f"{t} %" for t in tasks) + " |",
-             "|" + "---|" * (4 + len(tasks))]
+    lines = ["| row | experiment | seeds | mean % | mean % per seed | " + " | ".join(f"{t} %" for t in tasks) + " |",
+             "|" + "---|" * (5 + len(tasks))]
     for ablation in ablations:
         for kind, label in ablation["rows"].items():
             if kind not in kinds:
                 continue
-            found = [runs[n] for n in (experiment_name(ablation, s, profile) for s in seeds) if n in runs]
-            found = [m for run in found if (m := run["metrics"].get(_metrics_file(kind, run["params"])))]
-            if not found:
-                lines.append(f"| {label} | {ablation['name']} ({kind}) | 0 | — | " + " | ".join("—" for _ in tasks) + " |")
+            by_seed = {s: runs[n] for s in seeds if (n := experiment_name(ablation, s, profile)) in runs}
+            by_seed = {s: m for s, run in by_seed.items() if (m := run["metrics"].get(_metrics_file(kind, run["params"])))}
+            if not by_seed:
+                lines.append(f"| {label} | {ablation['name']} ({kind}) | — | — | — | " + " | ".join("—" for _ in tasks) + " |")
                 continue
+            found = list(by_seed.values())
             cells = [_mean_std([m["success_rate"][t] for m in found]) if all(t in m["success_rate"] for m in found)
                      else "—" for t in tasks]
-            lines.append(f"| {label} | {ablation['name']} ({kind}) | {len(found)} | "
-                         f"{_mean_std([m['mean_success_rate'] for m in found])} | " + " | ".join(cells) + " |")
+            per_seed = " / ".join(f"{100 * m['mean_success_rate']:.1f}" for m in found)
+            lines.append(f"| {label} | {ablation['name']} ({kind}) | {', '.join(map(str, by_seed))} | "
+                         f"{_mean_std([m['mean_success_rate'] for m in found])} | {per_seed} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -41,9 +41,9 @@ def test_tabulate_means_and_standard_deviations_over_seeds():
     table = ablations.tabulate([entry, {"name": "missing", "set": [], "rows": {"base": "x"}}], shown, [1, 2])
     lines = table.splitlines()
     # experiments e-s1, e-s2: r0 mean 0.1 and 0.2, r1 (rounds = 1) 0.7 and 0.7
-    assert lines[2] == "| base row | e (base) | 2 | 15.0 ± 7.1 | 15.0 ± 7.1 |"
-    assert lines[3] == "| last row | e (last) | 2 | 70.0 ± 0.0 | 70.0 ± 0.0 |"
-    assert lines[4].startswith("| x | missing (base) | 0 |")
+    assert lines[2] == "| base row | e (base) | 1, 2 | 15.0 ± 7.1 | 10.0 / 20.0 | 15.0 ± 7.1 |"
+    assert lines[3] == "| last row | e (last) | 1, 2 | 70.0 ± 0.0 | 70.0 / 70.0 | 70.0 ± 0.0 |"
+    assert lines[4].startswith("| x | missing (base) | — |")
     assert ablations.tabulate([entry], shown, [1, 2], kinds=("last",)).splitlines()[2:] == [lines[3]]
 
 
