@@ -91,8 +91,8 @@ def tabulate(ablations: list[dict], exp_show: list[dict], seeds: list[int], prof
         for kind, label in ablation["rows"].items():
             if kind not in kinds:
                 continue
-            by_seed = {s: runs[n] for s in seeds if (n := experiment_name(ablation, s, profile)) in runs}
-            by_seed = {s: m for s, run in by_seed.items() if (m := run["metrics"].get(_metrics_file(kind, run["params"])))}
+            by_seed = {s: m for s in seeds if (run := runs.get(experiment_name(ablation, s, profile)))
+                       and (m := run["metrics"].get(_metrics_file(kind, run["params"])))}
             if not by_seed:
                 lines.append(f"| {label} | {ablation['name']} ({kind}) | — | — | — | " + " | ".join("—" for _ in tasks) + " |")
                 continue
