@@ -10,7 +10,8 @@ TORCH_SPEC ?= torch==2.13.0
 TORCH_PIP_ARGS ?=
 
 export MUJOCO_GL ?= egl
-export OMP_WAIT_POLICY ?= PASSIVE
+# OMP_WAIT_POLICY is left as it is: simulator workers run torch on one thread and set PASSIVE
+# themselves, and actor.threads > 1 needs OpenMP threads that spin (PASSIVE made 2 slower than 1).
 export DVC_NO_ANALYTICS := 1
 export HF_HUB_OFFLINE := 1
 export PATH := $(abspath $(VENV))/bin:$(PATH)

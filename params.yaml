@@ -53,6 +53,7 @@ actor:
   action_expert_width: null
   lora_rank: null
   log_every: 50
+  threads: 1
 evaluate:
   episodes_per_task: 50
   execute_steps: 8

@@ -11,7 +11,8 @@ frozen features. Writes JSON (default benchmarks/results/actor.json).
 - parameters: online and offline-only counts (the paper's Table 5 columns).
 - training throughput: optimizer steps/s of eq. 12 at the default batch with cached features
   (what the actor stage does) versus running the frozen encoder on the raw frames in every step
-  (E(o_t) and the 5 paired targets), same run.
+  (E(o_t) and the 5 paired targets), same run; and cached-feature steps/s on one torch thread
+  versus one per core (``actor.threads``), in alternating blocks.
 - probe: ridge regression of the object position from the frozen tokens of expert frames on the
   dev split (train/test split by episode), R^2 on held-out episodes.
 """
@@ -125,18 +126,32 @@ def training_throughput(steps: int, batch_size: int) -> dict:
                 "proprio": torch.randn(batch_size, 9), "local_targets": local, "local_mask": torch.ones(batch_size),
                 "mh_targets": mh, "mh_mask": torch.ones(batch_size, k)}
 
-    rates = {}
-    for name, encode in (("cached_features", False), ("encoding_in_loop", True)):
-        for step in range(steps + 3):
+    def steps_per_s(encode: bool, count: int) -> float:
+        for step in range(count + 3):
             if step == 3:
                 start = time.perf_counter()
             loss = actor.forward_train(batch(encode))["loss"]
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-        rates[name] = round(steps / (time.perf_counter() - start), 3)
+        return count / (time.perf_counter() - start)
+
+    rates = {name: round(steps_per_s(encode, steps), 3)
+             for name, encode in (("cached_features", False), ("encoding_in_loop", True))}
+    # actor.threads: cached-feature steps at 1 and at every core, in alternating blocks so machine
+    # noise hits both alike; the ratio is what a free core buys an actor stage
+    cores = os.cpu_count() or 1
+    by_threads: dict[int, list[float]] = {1: [], cores: []}
+    for block in range(6):
+        for threads in (1, cores) if block % 2 == 0 else (cores, 1):
+            torch.set_num_threads(threads)
+            by_threads[threads].append(steps_per_s(False, max(1, steps // 3)))
+    torch.set_num_threads(1)
+    medians = {threads: statistics.median(r) for threads, r in by_threads.items()}
     return {"batch_size": batch_size, "steps": steps, "steps_per_s": rates,
-            "speedup_cached_over_in_loop": round(rates["cached_features"] / rates["encoding_in_loop"], 3)}
+            "speedup_cached_over_in_loop": round(rates["cached_features"] / rates["encoding_in_loop"], 3),
+            "cached_steps_per_s_by_threads": {str(t): round(m, 3) for t, m in medians.items()},
+            "speedup_all_cores_over_one_thread": round(medians[cores] / medians[1], 3)}
 
 
 def linear_probe(episodes: int) -> dict:

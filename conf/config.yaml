@@ -85,6 +85,9 @@ actor:
   action_expert_width: null
   lora_rank: null
   log_every: 50
+  # torch threads of actor training (base and rounds). 1: bytes independent of the core count; more:
+  # faster where the cores are free (README, "Measured"), other bytes. Keep 1 for `dvc queue -j N`.
+  threads: 1
 
 evaluate:
   # Held-out initial states per task (20 cannot tell a 10-point difference apart; DESIGN.md sec. 7).

@@ -179,6 +179,11 @@ class ActorParams(_Section):
         "DiT width, one head per 32 channels (tiny 128, paper 1152)."))
     lora_rank: int | None = Field(default=None, ge=1, description="Qwen LoRA rank, alpha = 2 x rank (tiny 8, paper 32).")
     log_every: int = Field(default=50, ge=1, description="Steps between train_log.parquet rows.")
+    threads: int = Field(default=1, ge=1, le=256, description=(
+        "torch threads of actor training (base and rounds). 1 gives the same bytes whatever the "
+        "machine's core count; more trains faster where the cores are free (nothing else runs beside "
+        "an actor stage in `dvc repro`), with bytes that differ from a 1-thread run's. Keep 1 when "
+        "experiments run side by side (`dvc queue start -j N`)."))
 
     @field_validator("curriculum_tasks")
     @classmethod

@@ -4,6 +4,7 @@ positive (sec. 3.3), with the actor loss of eq. 12 on cached features (data/r0/a
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 from typing import Sequence
 
@@ -48,10 +49,14 @@ def train_into(dest: Path, round: int, params: Params, config_hash: str, config:
     The base actor (trained from scratch) trains params.actor.steps updates, its task curriculum
     included; a later round's (``init_from``, the base) trains params.evolve.steps without it."""
     demos = inputs[0]
-    torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
-    data = build_training_set(parts, config.horizon_fractions, config.chunk_size, normalizer,
-                              balance_tasks=params.actor.balance_tasks, action_scaling=params.actor.action_scaling)
     hp = params.actor
+    # the thread count is a param because it changes the bytes: reductions split by thread
+    torch.set_num_threads(hp.threads)
+    if hp.threads > 1 and os.environ.get("OMP_WAIT_POLICY", "").upper() == "PASSIVE":
+        print(f"warning: actor.threads={hp.threads} under OMP_WAIT_POLICY=PASSIVE: sleeping OpenMP threads "
+              "made 2 threads slower than 1 (README, \"Measured\"); unset it for this stage")
+    data = build_training_set(parts, config.horizon_fractions, config.chunk_size, normalizer,
+                              balance_tasks=hp.balance_tasks, action_scaling=hp.action_scaling)
     if init_from is None:
         steps, curriculum_tasks, curriculum_steps = hp.steps, hp.curriculum_tasks, hp.curriculum_steps
     else:  # the base actor has been through the curriculum already

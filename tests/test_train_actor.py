@@ -231,3 +231,39 @@ def test_range_scaled_chunks_lie_in_minus_one_to_one_and_the_stage_passes_the_se
     with pytest.raises(RuntimeError, match="captured"):
         stages.actor.train_into(trained[0].parent / "unused", 0, params, "c", ActorConfig.tiny(), [], [None])
     assert seen["action_scaling"] == "range"
+
+
+def test_the_actor_stage_trains_on_the_actor_threads_param_and_warns_of_passive_openmp(trained, monkeypatch,
+                                                                                      capsys):
+    seen = []
+    monkeypatch.setenv("OMP_WAIT_POLICY", "passive")
+
+    def capture(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        raise RuntimeError("captured")
+
+    monkeypatch.setattr(stages.actor, "build_training_set", capture)
+    before = torch.get_num_threads()
+    try:
+        with pytest.raises(RuntimeError, match="captured"):
+            stages.actor.train_into(trained[0].parent / "unused", 0, Params(actor=ActorParams(threads=2)), "c",
+                                    ActorConfig.tiny(), [], [None])
+    finally:
+        torch.set_num_threads(before)
+    assert seen == [2]
+    assert "warning: actor.threads=2 under OMP_WAIT_POLICY=PASSIVE" in capsys.readouterr().out
+
+
+def test_two_thread_training_repeats_byte_for_byte(trained, tmp_path):
+    _, data, _ = trained
+    config = ActorConfig.tiny().model_copy(update={"local_offset": 2, "horizon_fractions": (0.5, 1.0)})
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        for run in ("a", "b"):
+            train_actor(config, trained[0].parent / "features" / ENCODER_FILE, data, tmp_path / run, steps=3,
+                        batch_size=16, lr=1e-3, weight_decay=0.0, warmup_steps=1, label_dropout=0.3, seed=0,
+                        log_every=1)
+    finally:
+        torch.set_num_threads(before)
+    assert (tmp_path / "a" / WEIGHTS_FILE).read_bytes() == (tmp_path / "b" / WEIGHTS_FILE).read_bytes()
