@@ -30,6 +30,18 @@ def test_chunk_mask_stops_at_episode_end_and_segment_break():
     assert chunks[2, :, 0].tolist() == [2.0, 3.0, 0.0]  # masked steps hold zeros, not episode b
 
 
+def fixture_config() -> ActorConfig:
+    """The tiny actor with targets that fit the fixture's short episodes."""
+    return ActorConfig.tiny().model_copy(update={"local_offset": 2, "horizon_fractions": (0.5, 1.0)})
+
+
+@pytest.fixture
+def restore_threads():
+    before = torch.get_num_threads()
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def trained(encoded, tmp_path_factory):  # noqa: F811
     _, _, _, out, _ = encoded
@@ -38,7 +50,7 @@ def trained(encoded, tmp_path_factory):  # noqa: F811
         for f in out.iterdir():
             (tmp / f.name).write_bytes(f.read_bytes())
     features = load_features(open_artifact(root / "features"))
-    config = ActorConfig.tiny().model_copy(update={"local_offset": 2, "horizon_fractions": (0.5, 1.0)})
+    config = fixture_config()
     data = build_training_set([TrainingPart(features, lambda row: "positive")], config.horizon_fractions,
                               config.chunk_size)
     (root / "actor").mkdir()
@@ -157,7 +169,7 @@ def test_curriculum_phase_draws_only_its_tasks_then_every_task(trained, monkeypa
         return make_batch(data_, idx, *args)
 
     monkeypatch.setattr(pave_core.train.actor, "make_batch", recording)
-    config = ActorConfig.tiny().model_copy(update={"local_offset": 2, "horizon_fractions": (0.5, 1.0)})
+    config = fixture_config()
     train_actor(config, trained[0].parent / "features" / ENCODER_FILE, data, tmp_path, steps=6, batch_size=16,
                 lr=1e-3, weight_decay=0.0, warmup_steps=1, label_dropout=0.3, seed=0, log_every=1,
                 curriculum_tasks=["Short"], curriculum_steps=3)
@@ -234,7 +246,7 @@ def test_range_scaled_chunks_lie_in_minus_one_to_one_and_the_stage_passes_the_se
 
 
 def test_the_actor_stage_trains_on_the_actor_threads_param_and_warns_of_passive_openmp(trained, monkeypatch,
-                                                                                      capsys):
+                                                                                      capsys, restore_threads):
     seen = []
     monkeypatch.setenv("OMP_WAIT_POLICY", "passive")
 
@@ -243,27 +255,18 @@ def test_the_actor_stage_trains_on_the_actor_threads_param_and_warns_of_passive_
         raise RuntimeError("captured")
 
     monkeypatch.setattr(stages.actor, "build_training_set", capture)
-    before = torch.get_num_threads()
-    try:
-        with pytest.raises(RuntimeError, match="captured"):
-            stages.actor.train_into(trained[0].parent / "unused", 0, Params(actor=ActorParams(threads=2)), "c",
-                                    ActorConfig.tiny(), [], [None])
-    finally:
-        torch.set_num_threads(before)
+    with pytest.raises(RuntimeError, match="captured"):
+        stages.actor.train_into(trained[0].parent / "unused", 0, Params(actor=ActorParams(threads=2)), "c",
+                                ActorConfig.tiny(), [], [None])
     assert seen == [2]
     assert "warning: actor.threads=2 under OMP_WAIT_POLICY=PASSIVE" in capsys.readouterr().out
 
 
-def test_two_thread_training_repeats_byte_for_byte(trained, tmp_path):
+def test_two_thread_training_repeats_byte_for_byte(trained, tmp_path, restore_threads):
     _, data, _ = trained
-    config = ActorConfig.tiny().model_copy(update={"local_offset": 2, "horizon_fractions": (0.5, 1.0)})
-    before = torch.get_num_threads()
     torch.set_num_threads(2)
-    try:
-        for run in ("a", "b"):
-            train_actor(config, trained[0].parent / "features" / ENCODER_FILE, data, tmp_path / run, steps=3,
-                        batch_size=16, lr=1e-3, weight_decay=0.0, warmup_steps=1, label_dropout=0.3, seed=0,
-                        log_every=1)
-    finally:
-        torch.set_num_threads(before)
+    for run in ("a", "b"):
+        train_actor(fixture_config(), trained[0].parent / "features" / ENCODER_FILE, data, tmp_path / run, steps=3,
+                    batch_size=16, lr=1e-3, weight_decay=0.0, warmup_steps=1, label_dropout=0.3, seed=0,
+                    log_every=1)
     assert (tmp_path / "a" / WEIGHTS_FILE).read_bytes() == (tmp_path / "b" / WEIGHTS_FILE).read_bytes()
