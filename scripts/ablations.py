@@ -97,6 +97,9 @@ def tabulate(ablations: list[dict], exp_show: list[dict], seeds: list[int], prof
                 lines.append(f"| {label} | {ablation['name']} ({kind}) | — | — | — | " + " | ".join("—" for _ in tasks) + " |")
                 continue
             found = list(by_seed.values())
+            if kind == "last":  # which round "last" was differs by experiment (-S rounds=N): show it
+                rounds = sorted({runs[experiment_name(ablation, s, profile)]["params"]["rounds"] for s in by_seed})
+                kind = f"round{'s' if len(rounds) > 1 else ''} {', '.join(map(str, rounds))}"
             cells = [_mean_std([m["success_rate"][t] for m in found]) if all(t in m["success_rate"] for m in found)
                      else "—" for t in tasks]
             per_seed = " / ".join(f"{100 * m['mean_success_rate']:.1f}" for m in found)

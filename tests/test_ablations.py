@@ -42,9 +42,21 @@ def test_tabulate_means_and_standard_deviations_over_seeds():
     lines = table.splitlines()
     # experiments e-s1, e-s2: r0 mean 0.1 and 0.2, r1 (rounds = 1) 0.7 and 0.7
     assert lines[2] == "| base row | e (base) | 1, 2 | 15.0 ± 7.1 | 10.0 / 20.0 | 15.0 ± 7.1 |"
-    assert lines[3] == "| last row | e (last) | 1, 2 | 70.0 ± 0.0 | 70.0 / 70.0 | 70.0 ± 0.0 |"
+    assert lines[3] == "| last row | e (round 1) | 1, 2 | 70.0 ± 0.0 | 70.0 / 70.0 | 70.0 ± 0.0 |"
     assert lines[4].startswith("| x | missing (base) | — |")
     assert ablations.tabulate([entry], shown, [1, 2], kinds=("last",)).splitlines()[2:] == [lines[3]]
+
+
+def test_tabulate_names_the_round_of_last_rows_and_shows_mixed_rounds():
+    shown = json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
+    revs = [rev for baseline in shown for group in baseline.get("experiments") or [] for rev in group["revs"]]
+    (data,) = [rev["data"] for rev in revs if rev.get("name") == "e-s2"]
+    # as if e-s2 had run 3 rounds: its last evaluation is r3
+    data["params"]["params.yaml"]["data"]["rounds"] = 3
+    data["metrics"]["data/r3/metrics.json"] = data["metrics"].pop("data/r1/metrics.json")
+    entry = {"name": "e", "set": [], "rows": {"last": "last row"}}
+    (row,) = ablations.tabulate([entry], shown, [1, 2]).splitlines()[2:]
+    assert row.startswith("| last row | e (rounds 1, 3) | 1, 2 |")
 
 
 def test_unknown_set_is_refused():
