@@ -91,19 +91,20 @@ def tabulate(ablations: list[dict], exp_show: list[dict], seeds: list[int], prof
         for kind, label in ablation["rows"].items():
             if kind not in kinds:
                 continue
-            by_seed = {s: m for s in seeds if (run := runs.get(experiment_name(ablation, s, profile)))
+            by_seed = {s: (run, m) for s in seeds if (run := runs.get(experiment_name(ablation, s, profile)))
                        and (m := run["metrics"].get(_metrics_file(kind, run["params"])))}
             if not by_seed:
                 lines.append(f"| {label} | {ablation['name']} ({kind}) | — | — | — | " + " | ".join("—" for _ in tasks) + " |")
                 continue
-            found = list(by_seed.values())
+            found = [m for _, m in by_seed.values()]
+            shown_as = kind
             if kind == "last":  # which round "last" was differs by experiment (-S rounds=N): show it
-                rounds = sorted({runs[experiment_name(ablation, s, profile)]["params"]["rounds"] for s in by_seed})
-                kind = f"round{'s' if len(rounds) > 1 else ''} {', '.join(map(str, rounds))}"
+                rounds = sorted({run["params"]["rounds"] for run, _ in by_seed.values()})
+                shown_as = f"round{'s' if len(rounds) > 1 else ''} {', '.join(map(str, rounds))}"
             cells = [_mean_std([m["success_rate"][t] for m in found]) if all(t in m["success_rate"] for m in found)
                      else "—" for t in tasks]
             per_seed = " / ".join(f"{100 * m['mean_success_rate']:.1f}" for m in found)
-            lines.append(f"| {label} | {ablation['name']} ({kind}) | {', '.join(map(str, by_seed))} | "
+            lines.append(f"| {label} | {ablation['name']} ({shown_as}) | {', '.join(map(str, by_seed))} | "
                          f"{_mean_std([m['mean_success_rate'] for m in found])} | {per_seed} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
