@@ -111,6 +111,56 @@ stages:
           x: round
           y: mean
 
+  # The blind control every results table carries (the report's last success row): the base
+  # actor's model, data and budget with its visual tokens zeroed, on the same held-out episodes.
+  blind_actor:
+    cmd: pave-stage actor --round 0 --blind
+    deps:
+      - data/r0/features
+      - stages/actor.py
+      - stages/common.py
+      - pave_core/train
+      - pave_core/normalizer.py
+      - pave_core/features.py
+      - pave_core/targets.py
+      - pave_core/models
+      - pave_core/sim/tasks.py
+      - pave_core/artifacts.py
+      - pave_core/config.py
+      - pave_core/episodes
+    params:
+      - model
+      - actor
+    outs:
+      - data/blind/actor
+
+  evaluate_blind:
+    cmd: pave-stage evaluate --round 0 --blind
+    deps:
+      - data/blind/actor
+      - stages/evaluate.py
+      - stages/collect.py
+      - stages/common.py
+      - pave_core/evaluation.py
+      - pave_core/media.py
+      - pave_core/policy.py
+      - pave_core/normalizer.py
+      - pave_core/collect.py
+      - pave_core/models
+      - pave_core/sim
+      - pave_core/artifacts.py
+      - pave_core/config.py
+      - pave_core/episodes
+    params:
+      - sim
+      - evaluate
+    outs:
+      - data/blind/eval
+      - data/blind/media
+    metrics:
+      - data/blind/metrics.json:
+          cache: false
+
   robustness_base:
     cmd: pave-stage robustness --round 0
     deps:
@@ -394,6 +444,8 @@ stages:
       - data/r${rounds}/metrics.json
       - data/r${rounds}/robustness.json
       - data/r${rounds}/success.json
+      - data/blind/eval
+      - data/blind/metrics.json
       - stages/report.py
       - stages/robustness.py
       - stages/evaluate.py

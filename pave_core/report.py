@@ -1,10 +1,11 @@
 """The run report: Markdown tables and PNG plots built only from evaluation, critic, label and
 training artifacts, each number next to the hash of the artifact it was read from.
 
-``RoundResults`` holds what one round produced (loaded by the caller); ``write_report`` turns
-the rounds into ``report.md`` plus plots. Sections follow the paper's tables: success per round
-(Table 7 shape) with a binomial standard error, per perturbation dimension (Table 3 shape),
-critic calibration, label statistics, loss curves and online efficiency (Table 5).
+``RoundResults`` holds what one round produced (loaded by the caller); ``render_report`` and
+``write_plots`` turn the rounds and the blind control's metrics into ``report.md`` plus plots.
+Sections follow the paper's tables: success per round (Table 7 shape) with a binomial standard
+error and the blind control's row, per perturbation dimension (Table 3 shape), critic calibration,
+label statistics, loss curves and online efficiency (Table 5).
 """
 
 from __future__ import annotations
@@ -48,14 +49,14 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
 
 
-def success_table(rounds: list[RoundResults], tasks: list[str]) -> str:
+def success_table(rounds: list[RoundResults], tasks: list[str], blind: dict) -> str:
+    """One row per round, then the blind control's (``blind``: its metrics.json)."""
     rows = []
-    for r in rounds:
-        m = r.metrics
+    for label, m in [(str(r.round), r.metrics) for r in rounds] + [("blind control", blind)]:
         cells = [f"{_pct(m['success_rate'][t])} ± {_pct(binomial_stderr(m['success_rate'][t], m['episodes'][t]))}"
                  for t in tasks]
-        rows.append([str(r.round), *cells, _pct(m["mean_success_rate"]),
-                     str(sum(m["episodes"].values())), _short(m["artifact"])])
+        rows.append([label, *cells, _pct(m["mean_success_rate"]), str(sum(m["episodes"].values())),
+                     _short(m["artifact"])])
     return _table(["round", *[f"{t} % ± s.e." for t in tasks], "mean %", "episodes", "eval artifact"], rows)
 
 
@@ -127,7 +128,7 @@ def efficiency_table(efficiency: dict, actor_hash: str) -> str:
                     _short(actor_hash)]])
 
 
-def write_plots(rounds: list[RoundResults], tasks: list[str], out: Path) -> None:
+def write_plots(rounds: list[RoundResults], tasks: list[str], out: Path, blind: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -138,6 +139,7 @@ def write_plots(rounds: list[RoundResults], tasks: list[str], out: Path) -> None
     for task in tasks:
         ax.plot(ids, [100 * r.metrics["success_rate"][task] for r in rounds], marker="o", label=task)
     ax.plot(ids, [100 * r.metrics["mean_success_rate"] for r in rounds], "k--", marker="s", label="mean")
+    ax.axhline(100 * blind["mean_success_rate"], color="grey", ls=":", label="blind control, mean")
     ax.set(xlabel="round", ylabel="held-out success %", xticks=ids, ylim=(-2, 102))
     ax.legend()
     fig.tight_layout()
@@ -179,7 +181,8 @@ def write_plots(rounds: list[RoundResults], tasks: list[str], out: Path) -> None
     plt.close(fig)
 
 
-def render_report(rounds: list[RoundResults], tasks: list[str], efficiency: dict, pipeline: dict) -> str:
+def render_report(rounds: list[RoundResults], tasks: list[str], efficiency: dict, pipeline: dict,
+                  blind: dict) -> str:
     last = rounds[-1]
     media = "\n".join(f"![{Path(p).stem}]({p})" for p in last.media) or "_No GIFs (evaluate.gifs_per_task = 0)._"
     return f"""# PAVE run report
@@ -190,9 +193,11 @@ hash stands next to it (`pave-stage show data/...` prints its lineage). Params c
 ## Held-out success per round (Table 7 shape)
 
 Positive condition unless `evaluate.condition` says otherwise ({pipeline['condition']} here); ± is the
-binomial standard error over the episodes of that task.
+binomial standard error over the episodes of that task. The blind control is the base actor's model,
+data and budget with its visual tokens zeroed (proprioception only), on the same held-out episodes:
+read the rounds against it.
 
-{success_table(rounds, tasks)}
+{success_table(rounds, tasks, blind)}
 
 ![success per round]({PLOTS[0]})
 

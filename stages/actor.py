@@ -1,5 +1,6 @@
 """actor (round 0): the base actor, trained on the successful expert demonstrations, all labelled
-positive (sec. 3.3), with the actor loss of eq. 12 on cached features (data/r0/actor)."""
+positive (sec. 3.3), with the actor loss of eq. 12 on cached features (data/r0/actor); ``--blind``:
+the blind control, the same training without vision (data/blind/actor)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import pyarrow as pa
 import torch
 
 from pave_core.artifacts import Artifact, ArtifactWriter, open_artifact
-from pave_core.config import Params
+from pave_core.config import Params, config_hash
 from pave_core.episodes.manifest import write_parquet
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.config import ActorConfig, actor_config_from_params
@@ -78,10 +79,20 @@ def train_into(dest: Path, round: int, params: Params, config_hash: str, config:
     return dest
 
 
-def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
-    """Round 0 only (the CLI sends later rounds to another module)."""
+def blind_control(params: Params) -> Params:
+    """The proprio-only control every results table carries: the base actor's model, data and
+    budget with its visual tokens zeroed (``actor.use_vision=false``), so a success rate can be read
+    against what proprioception alone achieves."""
+    return params.model_copy(update={"actor": params.actor.model_copy(update={"use_vision": False})})
+
+
+def run(round: int, params_file: Path, data_root: Path = DATA_ROOT, blind: bool = False) -> Path:
+    """Round 0 only (the CLI sends later rounds to another module); ``blind``: the blind control."""
     params, chash = stage_params(params_file, READS)
-    dest = artifact_dir("actor", round, data_root)
+    if blind:
+        params = blind_control(params)
+        chash = config_hash(params, READS)
+    dest = artifact_dir("actor", round, data_root, blind)
     demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")
     if existing_output(dest, chash, [demos]) is not None:
         return dest

@@ -8,13 +8,15 @@ from pathlib import Path
 import typer
 import yaml
 
-from stages.common import DATA_ROOT, StageError, one_line_errors
+from stages.common import DATA_ROOT, StageError, artifact_dir, one_line_errors
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Run one PAVE pipeline stage (what dvc.yaml calls), or inspect artifacts.")
 
 PARAMS = typer.Option(Path("params.yaml"), "--params", help="params file to read")
 ROUND = typer.Option(0, "--round", min=0, help="round: 0 = demonstrations / base actor")
+BLIND = typer.Option(False, "--blind", help="the blind control (proprio only, data/blind) instead of the base actor; "
+                                            "round 0 only")
 
 
 # command -> (stage module of round 0, stage module of rounds >= 1, help); each module's
@@ -26,7 +28,6 @@ ROUND_STAGES = {
     "critic": (None, "critic", "A fresh value critic on the pool; its values V(s_t) and calibration."),
     "advantages": (None, "advantages", "N-step advantages of every pooled step (advantages.parquet)."),
     "relabel": (None, "relabel", "Positive/negative/null labels of the pool and the demos (labels.parquet)."),
-    "actor": ("actor", "evolve", "Train an actor: round 0 the base on demos; round r from the base on demos + labelled pool."),
     "robustness": ("robustness", "robustness", "The round's actor under each perturbation dimension; data/r<R>/robustness.json."),
 }
 
@@ -48,13 +49,29 @@ for _name, (_base, _later, _doc) in ROUND_STAGES.items():
 
 @app.command()
 @one_line_errors
+def actor(round: int = ROUND, params: Path = PARAMS, blind: bool = BLIND) -> None:
+    """Train an actor: round 0 the base on demos; round r from the base on demos + labelled pool."""
+    if round == 0:
+        from stages.actor import run
+
+        typer.echo(run(0, params, blind=blind))
+    else:
+        from stages.evolve import run
+
+        artifact_dir("actor", round, blind=blind)  # refuses --blind past round 0
+        typer.echo(run(round, params))
+
+
+@app.command()
+@one_line_errors
 def evaluate(round: int = ROUND, params: Path = PARAMS,
              manifest: Path = typer.Option(None, help="CSV/Parquet of (task, init_state_id) held-out states "
-                                                      "to evaluate instead of the default manifest")) -> None:
+                                                      "to evaluate instead of the default manifest"),
+             blind: bool = BLIND) -> None:
     """Roll the round's actor out on the held-out split; writes data/r<R>/metrics.json."""
     from stages.evaluate import run
 
-    typer.echo(run(round, params, manifest=manifest))
+    typer.echo(run(round, params, manifest=manifest, blind=blind))
 
 
 @app.command()

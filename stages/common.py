@@ -23,9 +23,14 @@ class StageError(RuntimeError):
     """A stage cannot run as asked (the message says why)."""
 
 
-def artifact_dir(kind: str, round: int, data_root: Path = DATA_ROOT) -> Path:
+def artifact_dir(kind: str, round: int, data_root: Path = DATA_ROOT, blind: bool = False) -> Path:
     """The data layout: data/demo holds the demonstrations, data/r<R>/<kind> everything else
-    (rollouts, features, actor, pool, critic, advantages, labels, eval)."""
+    (rollouts, features, actor, pool, critic, advantages, labels, eval, media, metrics.json), and
+    data/blind/<kind> the blind control's actor, eval, media and metrics.json (a base actor: round 0)."""
+    if blind:
+        if round != 0:
+            raise StageError(f"--blind --round {round}: the blind control is a base actor; use --round 0")
+        return data_root / "blind" / kind
     if kind == "rollouts" and round == 0:
         return data_root / "demo"
     return data_root / f"r{round}" / kind

@@ -3,7 +3,8 @@ metrics.json for DVC (data/r<R>/eval, data/r<R>/media, data/r<R>/metrics.json).
 
 ``--manifest FILE`` (CSV or Parquet with columns ``task, init_state_id``, held-out states only)
 evaluates a user's own episode list instead, into data/r<R>/eval-<name>-<hash>/ with its metrics
-beside it as metrics-<name>-<hash>.json; the DVC outputs are left alone."""
+beside it as metrics-<name>-<hash>.json; the DVC outputs are left alone. ``--blind`` evaluates the
+blind control's actor into the same files under data/blind/."""
 
 from __future__ import annotations
 
@@ -93,22 +94,28 @@ def write_metrics(evaluation: Artifact, out: Path) -> dict:
     return metrics
 
 
-def run(round: int, params_file: Path, data_root: Path = DATA_ROOT, manifest: Path | None = None) -> Path:
+def run(round: int, params_file: Path, data_root: Path = DATA_ROOT, manifest: Path | None = None,
+        blind: bool = False) -> Path:
+    """``blind``: the blind control's actor (data/blind), which has no success history over rounds."""
     params, chash = stage_params(params_file, READS)
     jobs = manifest_jobs(manifest, round, params.sim.tasks) if manifest is not None else None
-    actor = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
+    actor = open_artifact(artifact_dir("actor", round, data_root, blind), kind="actor")
     if jobs is not None:
         chash = sha256_json([chash, [(j.task, j.init_state_id) for j in jobs]])
         name = f"{manifest.stem}-{chash[:8]}"
-        evaluation = held_out_rollouts(data_root / f"r{round}" / f"eval-{name}", round, actor, params, chash, jobs)
-        out = data_root / f"r{round}" / f"metrics-{name}.json"
+        evaluation = held_out_rollouts(artifact_dir(f"eval-{name}", round, data_root, blind), round, actor, params,
+                                       chash, jobs)
+        out = artifact_dir(f"metrics-{name}.json", round, data_root, blind)
         write_metrics(evaluation, out)
         return out
-    dest = artifact_dir("eval", round, data_root)
+    dest = artifact_dir("eval", round, data_root, blind)
     jobs = held_out_jobs(params.sim.tasks, params.evaluate.episodes_per_task, round)
     evaluation = held_out_rollouts(dest, round, actor, params, chash, jobs)
-    write_gifs(artifact_dir("media", round, data_root), evaluation, params.evaluate.gifs_per_task, round, chash)
-    metrics = write_metrics(evaluation, data_root / f"r{round}" / METRICS_FILE)
+    write_gifs(artifact_dir("media", round, data_root, blind), evaluation, params.evaluate.gifs_per_task, round,
+               chash)
+    metrics = write_metrics(evaluation, artifact_dir(METRICS_FILE, round, data_root, blind))
+    if blind:
+        return dest
     history = json.loads((data_root / f"r{round - 1}" / SUCCESS_FILE).read_text()) if round > 0 else []
     history.append({"round": round, "mean": metrics["mean_success_rate"], **metrics["success_rate"]})
     write_bytes_atomic(data_root / f"r{round}" / SUCCESS_FILE, (json.dumps(history, indent=2) + "\n").encode())

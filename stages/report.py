@@ -1,5 +1,6 @@
 """report: data/report/report.md and its plots, from the artifacts of rounds 0..rounds (success,
-robustness, critic calibration, labels, training logs), plus the last actor's online efficiency.
+robustness, critic calibration, labels, training logs) and the blind control's evaluation, plus
+the last actor's online efficiency.
 
 dvc.yaml gives it the last round's outputs as deps; earlier rounds are read through the same
 layout, and each round's metrics.json must name the eval artifact beside it and agree with the
@@ -37,13 +38,21 @@ def _json(path: Path) -> dict | list:
     return json.loads(path.read_text())
 
 
+def load_evaluation(round: int, data_root: Path, blind: bool = False) -> tuple[dict, Artifact]:
+    """An evaluation's metrics.json and the eval artifact it must name."""
+    path = artifact_dir(METRICS_FILE, round, data_root, blind)
+    metrics = _json(path)
+    evaluation = open_artifact(artifact_dir("eval", round, data_root, blind), kind="collection")
+    if evaluation.hash != metrics["artifact"]:
+        rerun = "--blind" if blind else f"--round {round}"
+        raise StageError(f"{path}: written for another eval artifact than {evaluation.path} holds; "
+                         f"rerun `pave-stage evaluate {rerun}`")
+    return metrics, evaluation
+
+
 def load_round(round: int, data_root: Path) -> tuple[RoundResults, list[Artifact]]:
     """The round's results, and its eval and actor artifacts (the report's recorded inputs)."""
-    metrics = _json(data_root / f"r{round}" / METRICS_FILE)
-    evaluation = open_artifact(artifact_dir("eval", round, data_root), kind="collection")
-    if evaluation.hash != metrics["artifact"]:
-        raise StageError(f"{data_root / f'r{round}' / METRICS_FILE}: written for another eval artifact "
-                         f"than {evaluation.path} holds; rerun `pave-stage evaluate --round {round}`")
+    metrics, evaluation = load_evaluation(round, data_root)
     actor = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
     media = open_artifact(artifact_dir("media", round, data_root), kind="media")
     results = RoundResults(
@@ -76,7 +85,8 @@ def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     dest = data_root / "report"
     loaded = [load_round(r, data_root) for r in range(params.rounds + 1)]
     rounds = [results for results, _ in loaded]
-    inputs = [artifact for _, artifacts in loaded for artifact in artifacts]
+    blind, blind_eval = load_evaluation(0, data_root, blind=True)
+    inputs = [artifact for _, artifacts in loaded for artifact in artifacts] + [blind_eval]
     history = _json(data_root / f"r{params.rounds}" / SUCCESS_FILE)
     if [h["mean"] for h in history] != [r.metrics["mean_success_rate"] for r in rounds]:
         raise StageError(f"{data_root / f'r{params.rounds}' / SUCCESS_FILE}: its success history does not match "
@@ -90,10 +100,10 @@ def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         shutil.rmtree(dest)
     with ArtifactWriter(dest, kind="report", stage="report", round=last.round, config_hash=chash,
                         inputs=inputs) as tmp:
-        write_plots(rounds, list(params.sim.tasks), tmp)
+        write_plots(rounds, list(params.sim.tasks), tmp, blind)
         (tmp / "efficiency.json").write_text(json.dumps(efficiency, indent=2, sort_keys=True) + "\n")
         (tmp / REPORT_FILE).write_text(render_report(
             rounds, list(params.sim.tasks), efficiency,
-            {"params": f"`{chash[:12]}`", "condition": params.evaluate.condition}))
+            {"params": f"`{chash[:12]}`", "condition": params.evaluate.condition}, blind))
     print(dest / REPORT_FILE)
     return dest

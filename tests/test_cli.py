@@ -66,6 +66,16 @@ def test_round_stages_without_their_inputs_are_refused(workspace):
         assert code == 2 and "data/r2/" in _error_line(output) and "does not exist" in output
 
 
+def test_the_blind_control_is_a_base_actor_only_and_needs_its_actor_to_evaluate(workspace):
+    before = _snapshot(workspace / "data")
+    for stage in ("actor", "evaluate"):
+        code, output = _run(stage, "--round", "1", "--blind")
+        assert code == 2 and "--blind --round 1: the blind control is a base actor" in _error_line(output)
+    code, output = _run("evaluate", "--blind")
+    assert code == 2 and "data/blind/actor" in _error_line(output) and "does not exist" in output
+    assert _snapshot(workspace / "data") == before
+
+
 def test_show_prints_lineage_and_parquet_summary(workspace):
     code, output = _run("show", f"data/demo/{MANIFEST_FILE}")
     assert code == 0, output

@@ -1,6 +1,7 @@
 """dvc.yaml agrees with the code: params = the sections each stage hashes; deps = the code it runs."""
 
 import importlib
+import json
 import os
 import re
 import subprocess
@@ -18,7 +19,8 @@ DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
 STAGES = {
     "collect_demo": ("stages.collect", "READS"), "encode_demo": ("stages.encode", "READS"),
     "base_actor": ("stages.actor", "READS"), "pool_base": ("stages.pool", "READS"),
-    "evaluate_base": ("stages.evaluate", "READS"), "collect": ("stages.rollouts", "READS"),
+    "evaluate_base": ("stages.evaluate", "READS"), "blind_actor": ("stages.actor", "READS"),
+    "evaluate_blind": ("stages.evaluate", "READS"), "collect": ("stages.rollouts", "READS"),
     "encode": ("stages.encode", "READS"), "pool": ("stages.pool", "READS"),
     "critic": ("stages.critic", "READS"), "advantages": ("stages.advantages", "READS"),
     "relabel": ("stages.relabel", "READS"), "actor": ("stages.evolve", "READS"),
@@ -59,7 +61,8 @@ def test_uncached_outputs_reach_git_and_cached_ones_do_not():
     and `dvc exp show` finds no metrics. Cached outputs must stay ignored (DVC tracks them)."""
     uncached = sorted({path.replace("${key}", "1") + ("/report.md" if path.endswith("report") else "")
                        for path in _uncached_outputs()})
-    cached = ["data/demo/x.mcap", "data/r0/actor/model.safetensors", "data/r1/eval/x", "data/r2/media/x.gif"]
+    cached = ["data/demo/x.mcap", "data/r0/actor/model.safetensors", "data/r1/eval/x", "data/r2/media/x.gif",
+              "data/blind/actor/model.safetensors", "data/blind/eval/x"]
     ignored = subprocess.run(["git", "check-ignore", "--no-index", *uncached, *cached], cwd=ROOT,
                              capture_output=True, text=True).stdout.split()
     assert uncached and not set(uncached) & set(ignored)
@@ -126,9 +129,11 @@ def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tm
         return run
 
     first = workspace("rounds=2")
-    assert {"collect_demo", "robustness@2", "report"} <= _ran_stages(first.stdout)
+    assert {"collect_demo", "blind_actor", "evaluate_blind", "robustness@2", "report"} <= _ran_stages(first.stdout)
     report = (work / "data/report/report.md").read_text()
     assert "| 2 |" in report and "## Robustness suite" in report
+    blind = json.loads((work / "data/blind/metrics.json").read_text())
+    assert f"| blind control | " in report and f"`{blind['artifact'][:12]}` |" in report
     manifest = (work / "data/demo/manifest.parquet").read_bytes()
     lowered = workspace("rounds=1")
     assert _ran_stages(lowered.stdout) == {"report"}
@@ -140,4 +145,4 @@ def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tm
         shown = subprocess.run(command, cwd=work, env=env, capture_output=True, text=True, timeout=300)
         assert shown.returncode == 0, shown.stdout + shown.stderr
     metrics = subprocess.run(["dvc", "metrics", "show"], cwd=work, env=env, capture_output=True, text=True).stdout
-    assert "data/r1/robustness.json" in metrics and "data/r1/metrics.json" in metrics
+    assert all(f"data/{d}/metrics.json" in metrics for d in ("r1", "blind")) and "data/r1/robustness.json" in metrics

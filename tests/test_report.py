@@ -23,11 +23,16 @@ def test_binomial_standard_error():
     assert binomial_stderr(1.0, 50) == 0.0
 
 
-def test_success_table_rows_carry_rates_errors_and_the_eval_hash():
-    table = success_table([_round(0, 0.5, 0.02), _round(1, 0.75, 0.1)], ["Lift", "Stack"])
+BLIND = {"success_rate": {"Lift": 0.25, "Stack": 0.0}, "episodes": {"Lift": 4, "Stack": 50},
+         "mean_success_rate": 0.125, "artifact": "e" * 64}
+
+
+def test_success_table_rows_carry_rates_errors_and_the_eval_hash_then_the_blind_control():
+    table = success_table([_round(0, 0.5, 0.02), _round(1, 0.75, 0.1)], ["Lift", "Stack"], BLIND)
     lines = table.splitlines()
     assert lines[2] == "| 0 | 50.0 ± 25.0 | 2.0 ± 2.0 | 26.0 | 54 | `000000000000` |"
     assert lines[3].startswith("| 1 | 75.0 ± 21.7 | 10.0 ± 4.2 | 42.5 | 54 | `111111111111` |")
+    assert lines[4] == "| blind control | 25.0 ± 21.7 | 0.0 ± 0.0 | 12.5 | 54 | `eeeeeeeeeeee` |"
 
 
 def test_label_table_counts_labels_per_source_and_the_ineligible_nulls():
@@ -41,7 +46,7 @@ def test_label_table_counts_labels_per_source_and_the_ineligible_nulls():
 def test_report_has_every_section_and_weighted_calibration_error():
     text = render_report([_round(0, 0.5, 0.0), _round(1, 1.0, 0.5)], ["Lift", "Stack"],
                          {"p50_ms": 10.0, "p95_ms": 20.0, "online_parameters": 1000, "offline_only_parameters": 10,
-                          "peak_rss_mib": 400.0, "calls": 5}, {"params": "`p`", "condition": "positive"})
+                          "peak_rss_mib": 400.0, "calls": 5}, {"params": "`p`", "condition": "positive"}, BLIND)
     for heading in ("Held-out success per round", "Robustness suite", "Critic calibration", "Labels per round",
                     "Actor training", "Online efficiency", "Rollouts"):
         assert f"## {heading}" in text

@@ -8,7 +8,7 @@ import torch
 from safetensors import safe_open
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
-from pave_core.config import ActorParams, EvolveActorParams, Params
+from pave_core.config import ActorParams, EvolveActorParams, Params, config_hash
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
@@ -270,3 +270,11 @@ def test_two_thread_training_repeats_byte_for_byte(trained, tmp_path, restore_th
                     batch_size=16, lr=1e-3, weight_decay=0.0, warmup_steps=1, label_dropout=0.3, seed=0,
                     log_every=1)
     assert (tmp_path / "a" / WEIGHTS_FILE).read_bytes() == (tmp_path / "b" / WEIGHTS_FILE).read_bytes()
+
+
+def test_the_blind_control_differs_from_the_base_actor_in_use_vision_alone():
+    params = Params()
+    blind = stages.actor.blind_control(params)
+    assert params.actor.use_vision and not blind.actor.use_vision
+    assert blind.model_dump() == {**params.model_dump(), "actor": {**params.actor.model_dump(), "use_vision": False}}
+    assert config_hash(blind, stages.actor.READS) != config_hash(params, stages.actor.READS)
