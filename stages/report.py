@@ -85,7 +85,7 @@ def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     dest = data_root / "report"
     loaded = [load_round(r, data_root) for r in range(params.rounds + 1)]
     rounds = [results for results, _ in loaded]
-    blind, blind_eval = load_evaluation(0, data_root, blind=True)
+    blind_metrics, blind_eval = load_evaluation(0, data_root, blind=True)
     inputs = [artifact for _, artifacts in loaded for artifact in artifacts] + [blind_eval]
     history = _json(data_root / f"r{params.rounds}" / SUCCESS_FILE)
     if [h["mean"] for h in history] != [r.metrics["mean_success_rate"] for r in rounds]:
@@ -100,10 +100,10 @@ def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         shutil.rmtree(dest)
     with ArtifactWriter(dest, kind="report", stage="report", round=last.round, config_hash=chash,
                         inputs=inputs) as tmp:
-        write_plots(rounds, list(params.sim.tasks), tmp, blind)
+        write_plots(rounds, list(params.sim.tasks), tmp, blind_metrics)
         (tmp / "efficiency.json").write_text(json.dumps(efficiency, indent=2, sort_keys=True) + "\n")
         (tmp / REPORT_FILE).write_text(render_report(
             rounds, list(params.sim.tasks), efficiency,
-            {"params": f"`{chash[:12]}`", "condition": params.evaluate.condition}, blind))
+            {"params": f"`{chash[:12]}`", "condition": params.evaluate.condition}, blind_metrics))
     print(dest / REPORT_FILE)
     return dest
