@@ -59,6 +59,36 @@ def test_tabulate_names_the_round_of_last_rows_and_shows_mixed_rounds():
     assert row.startswith("| last row | e (rounds 1, 3) | 1, 2 |")
 
 
+def test_rounds_rows_read_every_round_and_show_the_seeds_that_reached_it():
+    shown = json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
+    revs = [rev for baseline in shown for group in baseline.get("experiments") or [] for rev in group["revs"]]
+    (data,) = [rev["data"] for rev in revs if rev.get("name") == "e-s2"]
+    # as if e-s2 had run 3 rounds and only its r3 evaluation were left: round 1 has e-s1 alone, round 2 nobody
+    data["params"]["params.yaml"]["data"]["rounds"] = 3
+    data["metrics"]["data/r3/metrics.json"] = data["metrics"].pop("data/r1/metrics.json")
+    entry = {"name": "e", "set": [], "rows": {"base": "base row", "last": "last row"}}
+    lines = ablations.tabulate([entry], shown, [1, 2], kinds=("rounds",)).splitlines()[2:]
+    assert lines == ["| base row | e (round 0) | 1, 2 | 15.0 ± 7.1 | 10.0 / 20.0 | 15.0 ± 7.1 |",
+                     "| last row | e (round 1) | 1 | 70.0 | 70.0 | 70.0 |",
+                     "| last row | e (round 2) | — | — | — | — |",
+                     "| last row | e (round 3) | 2 | 70.0 | 70.0 | 70.0 |"]
+
+
+def test_a_tag_names_the_queued_experiments_and_the_table_reads_those():
+    entry = {"name": "full", "set": [], "rows": {"base": "base row"}}
+    (command,) = ablations.queue_commands([entry], [1], ["evaluate@3"], common=["rounds=3"], tag="rounds3")
+    assert command[4:8] == ["-n", "full-rounds3-s1", "-S", "rounds=3"]
+    shown = json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
+    for baseline in shown:
+        for group in baseline.get("experiments") or []:
+            for rev in group["revs"]:
+                if rev.get("name") == "e-s1":
+                    rev["name"] = "e-t-s1"
+    entry = {"name": "e", "set": [], "rows": {"base": "base row"}}
+    assert ablations.tabulate([entry], shown, [1, 2], tag="t").splitlines()[2] == \
+        "| base row | e (base) | 1 | 10.0 | 10.0 | 10.0 |"
+
+
 def test_unknown_set_is_refused():
     with pytest.raises(SystemExit, match="no ablation set 'nope'"):
         ablations.load_ablations("nope")
