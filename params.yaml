@@ -61,6 +61,7 @@ evaluate:
   seed: 0
   workers: 2
   gifs_per_task: 2
+  all_frames: false
 robustness:
   dimensions:
   - camera

@@ -100,6 +100,10 @@ evaluate:
   workers: 2
   # Held-out episodes per task saved as GIF (both views side by side) in data/r<R>/media.
   gifs_per_task: 2
+  # false: render and keep only the images the policy reads (its decision steps, every
+  # execute_steps-th observation), the same actions and outcomes in a fraction of the time (the
+  # cameras are most of a step's cost on a CPU); GIFs then show those frames. true: every image.
+  all_frames: false
 
 robustness:
   # The seven LIBERO-Plus dimensions (pave_core/sim/perturbations.py), each a seeded perturbation

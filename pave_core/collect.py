@@ -54,6 +54,9 @@ class Controller(Protocol):
 
     def act(self, observation) -> np.ndarray: ...
 
+    def reads_images_next(self) -> bool:
+        """Whether the next ``act`` looks at the camera images of the observation it is given."""
+
 
 class ControllerSpec(Protocol):
     """A picklable recipe for a controller, built once per task inside each worker."""
@@ -74,6 +77,9 @@ class _ExpertController:
 
     def act(self, observation) -> np.ndarray:
         return self.expert.act(observation)
+
+    def reads_images_next(self) -> bool:
+        return False  # waypoints from the simulator's object state
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,11 @@ class CollectSettings:
     env: EnvSpec
     horizons: dict[str, int]  # task -> max steps (M_task)
     config_hash: str
+    # False: render and keep only the images the controller reads (a policy's decision steps:
+    # the first observation, then every execute_steps-th), for collections nobody encodes, like
+    # held-out evaluation. The actions are the same either way, at 2.1-2.7x fewer seconds per
+    # episode here (benchmarks/bench_collect.py --policy).
+    all_frames: bool = True
 
 
 def _finite(*arrays: np.ndarray) -> bool:
@@ -132,7 +143,8 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
                 if action.shape != (7,) or not _finite(action):
                     outcome = "censored"
                     break
-                result = env.step(np.clip(action, -1.0, 1.0))
+                result = env.step(np.clip(action, -1.0, 1.0),
+                                  render=settings.all_frames or controller.reads_images_next())
             except Exception:  # a simulator instability is data about the run, not a crash
                 outcome = "censored"
                 break

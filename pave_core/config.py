@@ -210,6 +210,9 @@ class EvaluateParams(_Section):
     seed: int = Field(default=0, description="Seed of the flow-sampling noise.")
     workers: int = Field(default=2, ge=1, le=64)
     gifs_per_task: int = Field(default=2, ge=0, description="Held-out episodes per task saved as GIF (data/r<R>/media).")
+    all_frames: bool = Field(default=False, description=(
+        "Render and keep every observation's images; false: only those the policy reads (its decision "
+        "steps), the same actions and outcomes at a fraction of the cost."))
 
 
 PerturbationDimension = Literal["camera", "robot_init", "language", "lighting", "background", "sensor_noise",

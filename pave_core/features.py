@@ -169,6 +169,7 @@ def encode_collection(collection: Artifact, rows: Sequence[dict], encoder: Froze
               if row["outcome"] != "censored" and row["length"] > 0]
     for row in tqdm(usable, desc="encode", unit="ep", dynamic_ncols=True):
         episode = read_episode(episode_file(collection, row))
+        episode.require_every_image(episode_file(collection, row))
         _encode_episode(episode, encoder, local_offset, fractions, batch_size, shift_copies, shift_pixels, acc)
     d_v, n_v = encoder.cfg.hidden_size, encoder.cfg.num_visual_tokens
     empty = torch.empty(0, n_v, d_v, dtype=torch.float16)

@@ -1,4 +1,4 @@
-"""Rollouts as GIFs: both camera views side by side at the control rate, to look at what a
+"""Rollouts as GIFs: both camera views side by side, in real time, to look at what a
 policy did (the metrics say how often it worked, a GIF shows how it failed)."""
 
 from __future__ import annotations
@@ -13,10 +13,12 @@ from pave_core.sim.env import CONTROL_FREQ
 
 
 def write_episode_gif(episode_file: Path, out: Path, scale: int = 2) -> None:
-    """Global | wrist view, every observation of the episode, ``scale`` x upsampled, 20 Hz, looping."""
+    """Global | wrist view, every observation with images, ``scale`` x upsampled, looping in real time:
+    each frame stays up until the next one's step (1/20 s apart when every observation has images)."""
     episode = read_episode(episode_file)
     frames = np.concatenate([episode.images["global"], episode.images["wrist"]], axis=2)
     frames = frames.repeat(scale, axis=1).repeat(scale, axis=2)
     images = [Image.fromarray(frame) for frame in frames]
-    images[0].save(out, save_all=True, append_images=images[1:], duration=1000 // CONTROL_FREQ, loop=0,
+    shown_for = np.diff(np.append(episode.image_steps, episode.meta.length + 1)) * (1000 // CONTROL_FREQ)
+    images[0].save(out, save_all=True, append_images=images[1:], duration=shown_for.tolist(), loop=0,
                    optimize=False)

@@ -108,3 +108,6 @@ class PolicyController:
         if not self._queue:
             self._queue = list(self.policy.act(observation, self.instruction)[: self.execute_steps])
         return self._queue.pop(0)
+
+    def reads_images_next(self) -> bool:
+        return not self._queue  # the next act samples a new chunk from its observation

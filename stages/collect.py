@@ -12,10 +12,11 @@ from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
 READS = ("sim", "collect_demo")
 
 
-def settings_for(sim: SimParams, config_hash: str, env: EnvSpec | None = None) -> CollectSettings:
+def settings_for(sim: SimParams, config_hash: str, env: EnvSpec | None = None,
+                 all_frames: bool = True) -> CollectSettings:
     """Collection settings of params.sim: the plain simulator unless ``env`` is given."""
     return CollectSettings(env=env or SimEnvSpec(sim.image_size), config_hash=config_hash,
-                           horizons={task: sim.task_horizon(task) for task in sim.tasks})
+                           horizons={task: sim.task_horizon(task) for task in sim.tasks}, all_frames=all_frames)
 
 
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:

@@ -10,13 +10,14 @@ import typer
 
 from pave_core.artifacts import Artifact, ArtifactError, open_artifact
 from pave_core.config import ConfigError, Params, config_hash, load_params
-from pave_core.episodes.mcap_episode import CorruptEpisodeError
+from pave_core.episodes.mcap_episode import CorruptEpisodeError, MissingImagesError
 from pave_core.episodes.splits import SplitIsolationError
 
 DATA_ROOT = Path("data")
 
 # Bad input of any of these kinds ends the stage with one line naming the thing, exit code 2.
-USER_ERRORS = (ConfigError, ArtifactError, CorruptEpisodeError, SplitIsolationError, FileNotFoundError)
+USER_ERRORS = (ConfigError, ArtifactError, CorruptEpisodeError, MissingImagesError, SplitIsolationError,
+               FileNotFoundError)
 
 
 class StageError(RuntimeError):

@@ -69,8 +69,8 @@ def held_out_rollouts(dest: Path, round: int, actor: Artifact, params: Params, c
     ev, sim = params.evaluate, params.sim
     spec = PolicySpec(actor_dir=str(actor.path), policy_version=actor.meta["policy_version"],
                       execute_steps=ev.execute_steps, condition=ev.condition, seed=ev.seed)
-    collect_to_artifact(dest, jobs, spec, settings_for(sim, chash, env), workers=ev.workers, stage=stage,
-                        round=round, inputs=[actor])
+    collect_to_artifact(dest, jobs, spec, settings_for(sim, chash, env, ev.all_frames), workers=ev.workers,
+                        stage=stage, round=round, inputs=[actor])
     return open_artifact(dest, kind="collection")
 
 

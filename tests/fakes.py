@@ -20,15 +20,15 @@ class FakeEnv:
     def __init__(self, spec: "FakeEnvSpec", task: str) -> None:
         self.spec, self.instruction = spec, get_task(task).instruction
 
-    def _observation(self) -> Observation:
+    def _observation(self, render: bool = True) -> Observation:
         rng = np.random.default_rng([self.state, self.t])
         size = self.spec.image_size
         pos = rng.normal(size=3)
         if self.state in self.spec.nan_ids and self.t == self.spec.nan_at:
             pos[0] = np.nan
+        agentview, wrist = (rng.integers(0, 256, (size, size, 3), dtype=np.uint8) for _ in range(2))
         return Observation(
-            agentview=rng.integers(0, 256, (size, size, 3), dtype=np.uint8),
-            wrist=rng.integers(0, 256, (size, size, 3), dtype=np.uint8),
+            agentview=agentview if render else None, wrist=wrist if render else None,
             eef_pos=pos, eef_quat=np.array([0.0, 0.0, 0.0, 1.0]), gripper_qpos=rng.normal(size=2),
             object_pos=rng.normal(size=3))
 
@@ -36,11 +36,11 @@ class FakeEnv:
         self.state, self.t = init_state_id, 0
         return self._observation()
 
-    def step(self, action: np.ndarray) -> StepResult:
+    def step(self, action: np.ndarray, render: bool = True) -> StepResult:
         time.sleep(self.spec.step_seconds)
         self.t += 1
         success = self.state not in self.spec.never and self.t >= 3 + self.state % 4
-        return StepResult(self._observation(), float(success), success)
+        return StepResult(self._observation(render), float(success), success)
 
     def close(self) -> None:
         pass
@@ -66,8 +66,13 @@ class FakeController:
         self.t = 0
 
     def act(self, observation) -> np.ndarray:
+        if self.reads_images_next():
+            assert observation.agentview is not None and observation.wrist is not None
         self.t += 1
         return np.tanh(np.arange(7, dtype=np.float32) * 0.1 * self.t)
+
+    def reads_images_next(self) -> bool:
+        return self.t % 3 == 0  # like a policy replanning every 3 steps
 
 
 @dataclass(frozen=True)

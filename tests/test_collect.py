@@ -1,15 +1,18 @@
+import dataclasses
 import os
 import signal
 import subprocess
 import sys
 import time
 
+import numpy as np
 import polars as pl
+import pytest
 
 from pave_core.artifacts import open_artifact
 from pave_core.collect import CollectSettings, EpisodeJob, collect_to_artifact, staging_dir
 from pave_core.episodes.manifest import MANIFEST_FILE, read_manifest
-from pave_core.episodes.mcap_episode import read_episode
+from pave_core.episodes.mcap_episode import MissingImagesError, read_episode
 from pave_core.episodes.splits import init_state_ids
 from tests.fakes import FakeControllerSpec, FakeEnvSpec
 
@@ -44,6 +47,25 @@ def test_byte_identical_whatever_the_worker_count(tmp_path):
     two = _collect(tmp_path / "two", workers=2)
     for name in ["ARTIFACT.json", MANIFEST_FILE] + [f"episodes/{j.episode_id}.mcap" for j in JOBS]:
         assert (one / name).read_bytes() == (two / name).read_bytes(), name
+
+
+def test_without_all_frames_only_the_images_the_controller_reads_are_rendered_and_kept(tmp_path):
+    every = _collect(tmp_path / "every")
+    settings = dataclasses.replace(_settings(), all_frames=False)
+    read = collect_to_artifact(tmp_path / "read", JOBS, FakeControllerSpec(), settings, workers=1,
+                               stage="evaluate", round=0)
+    for job in JOBS:
+        path = read / f"episodes/{job.episode_id}.mcap"
+        a, b = read_episode(every / f"episodes/{job.episode_id}.mcap"), read_episode(path)
+        assert a.meta == b.meta and a.image_steps.tolist() == list(range(a.meta.length + 1))
+        for field in ("actions", "proprio", "object_pos", "rewards", "success"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+        # the fake controller replans every 3 steps (and asserts it was given images then)
+        assert b.image_steps.tolist() == list(range(0, a.meta.length + 1, 3))
+        for view in ("global", "wrist"):
+            np.testing.assert_array_equal(b.images[view], a.images[view][b.image_steps])
+        with pytest.raises(MissingImagesError, match=job.episode_id):
+            b.require_every_image(path)
 
 
 def test_failure_and_censored_outcomes(tmp_path):

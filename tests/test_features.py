@@ -19,7 +19,7 @@ torch.set_num_threads(1)
 def _episode(sources, versions):
     return Episode(meta=None, images={}, proprio=np.zeros((len(sources) + 1, 9)), object_pos=None,
                    actions=np.zeros((len(sources), 7)), action_source=sources, policy_version=versions,
-                   rewards=None, success=None)
+                   rewards=None, success=None, image_steps=np.arange(len(sources) + 1))
 
 
 def test_observation_segments_follow_provenance_of_the_action_taken():

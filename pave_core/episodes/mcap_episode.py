@@ -2,6 +2,7 @@
 
 Channels (log time = step index x control period, so files are byte-identical across runs):
   /camera/global, /camera/wrist  foxglove.RawImage (protobuf, rgb8, upright), observations 0..L
+                                 (or those listed in the ``images`` metadata record, see below)
   /proprio                       JSON: eef_pos, eef_quat (xyzw), gripper_qpos, observations 0..L
   /objects                       JSON: privileged object position(s), for probes; never a policy input
   /action                        JSON: 7-D action, action_source, policy_version, steps 0..L-1
@@ -9,6 +10,9 @@ Channels (log time = step index x control period, so files are byte-identical ac
 and one metadata record ``episode`` with the fields of :class:`EpisodeMeta` (all strings, as MCAP
 metadata requires). Per-step ``action_source``/``policy_version`` let readers cut provenance
 segments (a correction inside a policy rollout, say) without trusting the episode-level summary.
+An episode that kept images of some observations only (an evaluation that rendered a policy's
+decision steps) has a second record, ``images``, whose ``steps`` lists their indices; an episode
+with every image has none, so its bytes are what they were before such episodes existed.
 The file is written to a hidden temp name and renamed when complete: a killed writer leaves no
 ``.mcap`` behind.
 """
@@ -64,10 +68,14 @@ class EpisodeMeta:
         return cls(**{f.name: int(data[f.name]) if f.name in ints else data[f.name] for f in fields(cls)})
 
 
+class MissingImagesError(ValueError):
+    """An episode that kept images of some observations only, read where every one is needed."""
+
+
 @dataclass
 class Episode:
     meta: EpisodeMeta
-    images: dict[str, np.ndarray]  # view -> (L+1, H, W, 3) uint8
+    images: dict[str, np.ndarray]  # view -> (n, H, W, 3) uint8, the observations of image_steps
     proprio: np.ndarray  # (L+1, 9) float32: eef_pos, eef_quat, gripper_qpos
     object_pos: np.ndarray  # (L+1, k) float32
     actions: np.ndarray  # (L, 7) float32
@@ -75,6 +83,12 @@ class Episode:
     policy_version: list[str]  # (L,)
     rewards: np.ndarray  # (L,) float32, the simulator's sparse reward
     success: np.ndarray  # (L,) bool, task success after each step
+    image_steps: np.ndarray  # (n,) int64: which observations have images (0..L unless some were skipped)
+
+    def require_every_image(self, path: Path) -> None:
+        if len(self.image_steps) != self.meta.length + 1:
+            raise MissingImagesError(f"{path}: has images of {len(self.image_steps)} of its {self.meta.length + 1} "
+                                     "observations (collected with all_frames off); this needs every one")
 
 
 def _json_schema(properties: dict[str, str]) -> bytes:
@@ -115,6 +129,7 @@ class EpisodeWriter:
             schema = self._writer.register_schema(name, "jsonschema", _json_schema(props))
             self._channels[topic] = self._writer.register_channel(topic, "json", schema)
         self._observations = 0
+        self._image_steps: list[int] = []
         self._steps = 0
 
     def _write_json(self, topic: str, index: int, payload: dict[str, Any]) -> None:
@@ -123,11 +138,19 @@ class EpisodeWriter:
         self._writer.add_message(self._channels[topic], time_ns, data, time_ns, sequence=index)
 
     def add_observation(self, observation: Any) -> None:
-        """``observation`` is a :class:`pave_core.sim.env.Observation` (duck-typed)."""
+        """``observation`` is a :class:`pave_core.sim.env.Observation` (duck-typed); one whose
+        images are None (not rendered) is kept without them."""
         index = self._observations
         time_ns = index * CONTROL_PERIOD_NS
+        views = {view: getattr(observation, "agentview" if view == "global" else "wrist") for view in CAMERA_TOPICS}
+        if (views["global"] is None) != (views["wrist"] is None):
+            raise ValueError(f"observation {index}: one camera view has an image and the other has none")
+        if views["global"] is not None:
+            self._image_steps.append(index)
         for view, topic in CAMERA_TOPICS.items():
-            image = np.ascontiguousarray(getattr(observation, "agentview" if view == "global" else "wrist"))
+            if views[view] is None:
+                continue
+            image = np.ascontiguousarray(views[view])
             message = RawImage(frame_id=view, width=image.shape[1], height=image.shape[0],
                                encoding="rgb8", step=image.shape[1] * 3, data=image.tobytes())
             message.timestamp.FromNanoseconds(time_ns)
@@ -155,6 +178,8 @@ class EpisodeWriter:
         if meta.length != self._steps:
             raise ValueError(f"meta.length {meta.length} but {self._steps} steps were written")
         self._writer.add_metadata("episode", meta.to_strings())
+        if self._image_steps != list(range(self._observations)):
+            self._writer.add_metadata("images", {"steps": json.dumps(self._image_steps, separators=(",", ":"))})
         self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())
@@ -177,6 +202,21 @@ def _read_meta(reader, path: Path) -> EpisodeMeta:
         raise CorruptEpisodeError(f"{path}: bad episode metadata ({err})") from None
 
 
+def _read_image_steps(reader, path: Path, length: int) -> list[int]:
+    """The observations that have images: 0..length, or the ``images`` record's list."""
+    records = [m for m in reader.iter_metadata() if m.name == "images"]
+    if not records:
+        return list(range(length + 1))
+    try:
+        (record,) = records
+        steps = json.loads(record.metadata["steps"])
+        if steps != sorted(set(steps)) or not all(isinstance(t, int) and 0 <= t <= length for t in steps):
+            raise ValueError(f"steps must be increasing observation indices in 0..{length}")
+    except (KeyError, ValueError) as err:
+        raise CorruptEpisodeError(f"{path}: bad images metadata ({type(err).__name__}: {err})") from None
+    return steps
+
+
 def read_episode_meta(path: Path | str) -> EpisodeMeta:
     path = Path(path)
     try:
@@ -195,7 +235,9 @@ def read_episode(path: Path | str) -> Episode:
         with open(path, "rb") as handle:
             reader = make_reader(handle, validate_crcs=True)
             meta = _read_meta(reader, path)
+            image_steps = _read_image_steps(reader, path, meta.length)
             images: dict[str, list[np.ndarray]] = {view: [] for view in CAMERA_TOPICS}
+            indices: dict[str, list[int]] = {view: [] for view in CAMERA_TOPICS}
             view_of = {topic: view for view, topic in CAMERA_TOPICS.items()}
             json_rows: dict[str, list[dict]] = {topic: [] for topic in _JSON_CHANNELS}
             for _, channel, message in reader.iter_messages(log_time_order=True):
@@ -203,6 +245,7 @@ def read_episode(path: Path | str) -> Episode:
                     image = RawImage.FromString(message.data)
                     images[view_of[channel.topic]].append(
                         np.frombuffer(image.data, np.uint8).reshape(image.height, image.width, 3))
+                    indices[view_of[channel.topic]].append(message.sequence)
                 else:
                     json_rows[channel.topic].append(json.loads(message.data))
     except CorruptEpisodeError:
@@ -213,11 +256,14 @@ def read_episode(path: Path | str) -> Episode:
     length = meta.length
     counts = {**{t: len(images[v]) for v, t in CAMERA_TOPICS.items()},
               **{t: len(rows) for t, rows in json_rows.items()}}
-    expected = {**{t: length + 1 for t in CAMERA_TOPICS.values()}, "/proprio": length + 1,
+    expected = {**{t: len(image_steps) for t in CAMERA_TOPICS.values()}, "/proprio": length + 1,
                 "/objects": length + 1, "/action": length, "/reward": length}
     for topic, count in counts.items():
         if count != expected[topic]:
             raise CorruptEpisodeError(f"{path}: {topic} has {count} messages, expected {expected[topic]}")
+    for view, topic in CAMERA_TOPICS.items():
+        if indices[view] != image_steps:
+            raise CorruptEpisodeError(f"{path}: {topic} holds other observations than its images record lists")
     proprio = json_rows["/proprio"]
     actions = json_rows["/action"]
     return Episode(
@@ -230,4 +276,5 @@ def read_episode(path: Path | str) -> Episode:
         policy_version=[a["policy_version"] for a in actions],
         rewards=np.array([r["reward"] for r in json_rows["/reward"]], np.float32),
         success=np.array([r["success"] for r in json_rows["/reward"]], bool),
+        image_steps=np.array(image_steps, np.int64),
     )

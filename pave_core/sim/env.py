@@ -63,8 +63,10 @@ class Observation:
     """One observation.
 
     Attributes:
-        agentview: global camera image, (H, W, 3) uint8, upright (row 0 = top).
-        wrist: wrist camera (``robot0_eye_in_hand``) image, (H, W, 3) uint8, upright.
+        agentview: global camera image, (H, W, 3) uint8, upright (row 0 = top); None after a
+            step taken with ``render=False``.
+        wrist: wrist camera (``robot0_eye_in_hand``) image, (H, W, 3) uint8, upright; None
+            likewise.
         eef_pos: end-effector site position in the world frame, (3,) float64 [m].
         eef_quat: end-effector orientation, (4,) float64, **xyzw** (scalar last), as
             robosuite's ``robot0_eef_quat`` (orientation of the gripper's eef body).
@@ -74,8 +76,8 @@ class Observation:
             PickPlaceCan can (3,).
     """
 
-    agentview: np.ndarray
-    wrist: np.ndarray
+    agentview: np.ndarray | None
+    wrist: np.ndarray | None
     eef_pos: np.ndarray
     eef_quat: np.ndarray
     gripper_qpos: np.ndarray
@@ -260,8 +262,13 @@ class SimEnv:
         self._needs_reset = False
         return self._observe()
 
-    def step(self, action: np.ndarray) -> StepResult:
-        """Apply one 7-D action (clipped to [-1, 1]) for one control step (1/20 s)."""
+    def step(self, action: np.ndarray, render: bool = True) -> StepResult:
+        """Apply one 7-D action (clipped to [-1, 1]) for one control step (1/20 s).
+
+        ``render=False`` leaves the next observation's images out (None). The cameras are most of
+        a step's cost on a CPU, and rendering never changes the physics, so a caller that will not
+        look at this observation's images skips them.
+        """
         self._check_open()
         if self._needs_reset:
             raise RuntimeError("call reset(init_state_id) before step()")
@@ -273,7 +280,7 @@ class SimEnv:
         _, reward, _, _ = self._env.step(np.clip(a, -1.0, 1.0))
         self._steps += 1
         success = bool(self._env._check_success())
-        return StepResult(observation=self._observe(), reward=float(reward), success=success)
+        return StepResult(observation=self._observe(render), reward=float(reward), success=success)
 
     def observe(self) -> Observation:
         """The current observation, re-read (after the state was changed from outside, e.g. by a
@@ -306,8 +313,10 @@ class SimEnv:
         if self._closed:
             raise RuntimeError("environment is closed")
 
-    def _observe(self) -> Observation:
-        if self._renderer is None:
+    def _observe(self, render: bool = True) -> Observation:
+        if not render:
+            agentview = wrist = None
+        elif self._renderer is None:
             agentview, wrist = self._blank.copy(), self._blank.copy()
         else:
             agentview = self._renderer.render(self._cam_ids[0])

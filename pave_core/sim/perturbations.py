@@ -156,13 +156,20 @@ class BackgroundTexture(Perturbation):
 
 class SensorNoise(Perturbation):
     """Pixel noise N(0, 8) on both views and proprio noise N(0, 5 mm) on the end-effector
-    position, N(0, 0.02) on its quaternion and N(0, 2 mm) on the fingers (x strength)."""
+    position, N(0, 0.02) on its quaternion and N(0, 2 mm) on the fingers (x strength).
+
+    The pixel noise is drawn for a view whether or not it was rendered, so the noise an
+    observation gets does not depend on which earlier observations had images."""
+
+    def attach(self, env: SimEnv) -> None:
+        self.image_shape = (env.image_size, env.image_size, 3)
 
     def observe(self, observation: Observation, rng: np.random.Generator) -> Observation:
         s = self.strength
 
-        def noisy(image: np.ndarray) -> np.ndarray:
-            return np.clip(image + rng.normal(0.0, 8.0 * s, image.shape), 0, 255).astype(np.uint8)
+        def noisy(image: np.ndarray | None) -> np.ndarray | None:
+            noise = rng.normal(0.0, 8.0 * s, self.image_shape)
+            return None if image is None else np.clip(image + noise, 0, 255).astype(np.uint8)
 
         return dataclasses.replace(
             observation, agentview=noisy(observation.agentview), wrist=noisy(observation.wrist),
@@ -222,8 +229,8 @@ class PerturbedEnv:
             observation = self.env.observe()
         return self.perturbation.observe(observation, rng)
 
-    def step(self, action: np.ndarray) -> StepResult:
-        result = self.env.step(action)
+    def step(self, action: np.ndarray, render: bool = True) -> StepResult:
+        result = self.env.step(action, render)
         return dataclasses.replace(result, observation=self.perturbation.observe(result.observation, self._rng))
 
     def close(self) -> None:

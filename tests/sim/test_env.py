@@ -148,6 +148,22 @@ def test_render_off_same_physics(lift_env):
         assert not b[-1].agentview.any()
 
 
+def test_a_step_without_rendering_has_no_images_and_the_same_physics(lift_env):
+    every = rollout(lift_env, 2, n_steps=6)
+    some = [lift_env.reset(2)]
+    rng = np.random.default_rng(0)  # rollout's actions
+    for t in range(6):
+        some.append(lift_env.step(rng.uniform(-1, 1, 7), render=t % 2 == 1).observation)
+    for t, (x, y) in enumerate(zip(every, some)):
+        np.testing.assert_array_equal(x.proprio, y.proprio)
+        np.testing.assert_array_equal(x.object_pos, y.object_pos)
+        if t % 2 == 0:
+            np.testing.assert_array_equal(x.agentview, y.agentview)
+            np.testing.assert_array_equal(x.wrist, y.wrist)
+        else:
+            assert y.agentview is None and y.wrist is None
+
+
 def test_frustum_culling_is_exact(stack_env):
     r = stack_env._renderer
     cams = stack_env._cam_ids

@@ -77,6 +77,21 @@ def test_zero_strength_is_the_unperturbed_episode(plain, dimension):
         env.close()
 
 
+def test_sensor_noise_does_not_depend_on_which_images_were_rendered():
+    env = PerturbedEnvSpec("sensor_noise", strength=1.0, seed=0).build("Lift")
+    try:
+        env.reset(STATE)
+        skipped = env.step(ACTION, render=False).observation
+        after_skipped = env.step(ACTION).observation
+        env.reset(STATE)
+        env.step(ACTION)
+        after_rendered = env.step(ACTION).observation
+        assert skipped.agentview is None and skipped.wrist is None
+        assert not _changed(after_skipped, after_rendered)
+    finally:
+        env.close()
+
+
 def test_unknown_dimension_is_refused():
     with pytest.raises(ValueError, match="unknown perturbation dimension 'fog'"):
         PerturbedEnvSpec("fog")
