@@ -12,10 +12,19 @@ over init_state_ids 0..n-1, within the task horizon. Cameras are off by default 
 speed (``--expert-render`` turns them on); rendering does not change the physics, so the
 trajectories are identical either way (tests/sim checks this).
 
+Evaluation frames (``--policy ACTOR_DIR``): the evaluate stage's episodes (that actor, 8
+actions per chunk) on the first n held-out states of each task, each run twice in one
+process, with every image rendered and kept (``evaluate.all_frames=true``) and with only the
+policy's decision steps (false), the order alternating by episode so both see the same load.
+Reported per task: seconds of each, their ratio, and whether every episode's actions and
+outcome are the same both ways.
+
 Usage:
     python benchmarks/bench_collect.py                    # throughput, ~2 min
     python benchmarks/bench_collect.py --experts          # + expert success, ~+2 min
     python benchmarks/bench_collect.py --experts --no-throughput --n-episodes 50
+    python benchmarks/bench_collect.py --no-throughput --policy data/r0/actor --n-episodes 4 \
+        --out benchmarks/results/eval_frames.json
 """
 
 from __future__ import annotations
@@ -189,6 +198,52 @@ def bench_experts(tasks, n_episodes: int, render: bool, start_method: str) -> di
     return out
 
 
+def bench_eval_frames(actor_dir: Path, tasks, n_episodes: int, image_size: int) -> dict:
+    import tempfile
+
+    import numpy as np
+    import torch
+
+    from pave_core.collect import CollectSettings, EpisodeJob, SimEnvSpec, run_episode
+    from pave_core.episodes.mcap_episode import read_episode
+    from pave_core.episodes.splits import init_state_ids
+    from pave_core.policy import PolicySpec
+    from pave_core.sim.tasks import get_task
+
+    torch.set_num_threads(1)  # as in the evaluate stage's workers
+    out = {}
+    for task in tasks:
+        env = SimEnvSpec(image_size).build(task)
+        controller = PolicySpec(actor_dir=str(actor_dir), policy_version="bench").build(task)
+        seconds, steps, same, successes = {True: 0.0, False: 0.0}, 0, True, 0
+        with tempfile.TemporaryDirectory() as tmp:
+            for i, state in enumerate(init_state_ids("heldout", n_episodes)):
+                episodes = {}
+                for all_frames in ((True, False) if i % 2 == 0 else (False, True)):
+                    settings = CollectSettings(SimEnvSpec(image_size), {task: get_task(task).horizon}, "bench",
+                                               all_frames)
+                    path = Path(tmp) / f"{state}-{all_frames}.mcap"
+                    start = time.perf_counter()
+                    run_episode(env, controller, EpisodeJob(task, state, "heldout", 0), settings, path)
+                    seconds[all_frames] += time.perf_counter() - start
+                    episodes[all_frames] = read_episode(path)
+                every, decisions = episodes[True], episodes[False]
+                same &= every.meta.outcome == decisions.meta.outcome and np.array_equal(every.actions,
+                                                                                        decisions.actions)
+                steps += every.meta.length
+                successes += every.meta.outcome == "success"
+        env.close()
+        out[task] = {
+            "episodes": n_episodes, "successes": successes, "steps": steps,
+            "all_frames_s": round(seconds[True], 2), "decision_frames_s": round(seconds[False], 2),
+            "ratio_all_over_decision": round(seconds[True] / seconds[False], 3),
+            "same_actions_and_outcomes": bool(same)}
+        print(f"[eval frames] {task}: {steps} steps, every image {seconds[True]:.1f} s, decision steps only "
+              f"{seconds[False]:.1f} s (x{out[task]['ratio_all_over_decision']:.2f}); same actions: {same}",
+              flush=True)
+    return out
+
+
 def _versions() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -210,8 +265,10 @@ def main(argv=None) -> int:
     ap.add_argument("--start-method", choices=("spawn", "forkserver"), default="spawn")
     ap.add_argument("--no-throughput", action="store_true", help="skip the steps/s benchmark")
     ap.add_argument("--experts", action="store_true", help="also measure expert success")
-    ap.add_argument("--n-episodes", type=int, default=50, help="episodes per task for --experts")
+    ap.add_argument("--n-episodes", type=int, default=50, help="episodes per task for --experts and --policy")
     ap.add_argument("--expert-render", action="store_true", help="cameras on during --experts")
+    ap.add_argument("--policy", type=Path, metavar="ACTOR_DIR",
+                    help="also time evaluation episodes of this actor with every image and with decision steps only")
     args = ap.parse_args(argv)
 
     _setup_child()
@@ -247,6 +304,9 @@ def main(argv=None) -> int:
         result["throughput"] = bench_throughput(tasks, args.image_size, args.seconds, args.start_method)
     if args.experts:
         result["experts"] = bench_experts(tasks, args.n_episodes, args.expert_render, args.start_method)
+    if args.policy:
+        result["settings"]["policy"] = str(args.policy)
+        result["eval_frames"] = bench_eval_frames(args.policy, tasks, args.n_episodes, args.image_size)
     result["total_wall_s"] = round(time.perf_counter() - t0, 1)
     result["machine"]["loadavg_at_end"] = [round(x, 2) for x in os.getloadavg()]
 
