@@ -52,11 +52,10 @@ def _parquet_summary(path: Path, head: int) -> list[str]:
 def _episode_summary(path: Path) -> list[str]:
     episode = read_episode(path)
     lines = [f"{key}: {value}" for key, value in episode.meta.to_strings().items()]
-    lines.append(f"frames: {len(episode.proprio)} x " + ", ".join(
-        f"{view} {tuple(images.shape[1:])}" for view, images in episode.images.items()))
-    if len(episode.image_steps) < len(episode.proprio):
-        lines.append(f"images kept: {len(episode.image_steps)} of the {len(episode.proprio)} observations "
-                     "(those the policy read)")
+    frames, kept = len(episode.proprio), len(episode.image_steps)
+    views = ", ".join(f"{view} {tuple(images.shape[1:])}" for view, images in episode.images.items())
+    lines.append(f"frames: {frames} x {views}" if kept == frames else
+                 f"frames: {frames}, {kept} of them with images (those the policy read): {views}")
     lines.append(f"successful steps: {int(episode.success.sum())}; action range "
                  f"[{episode.actions.min():.2f}, {episode.actions.max():.2f}]" if len(episode.actions) else
                  "no steps")
