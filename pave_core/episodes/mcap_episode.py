@@ -268,7 +268,8 @@ def read_episode(path: Path | str) -> Episode:
     actions = json_rows["/action"]
     return Episode(
         meta=meta,
-        images={view: np.stack(frames) for view, frames in images.items()},
+        images={view: np.stack(frames) if frames else np.empty((0, meta.image_size, meta.image_size, 3), np.uint8)
+                for view, frames in images.items()},
         proprio=np.array([p["eef_pos"] + p["eef_quat"] + p["gripper_qpos"] for p in proprio], np.float32),
         object_pos=np.array([o["object_pos"] for o in json_rows["/objects"]], np.float32),
         actions=np.array([a["action"] for a in actions], np.float32).reshape(length, 7),

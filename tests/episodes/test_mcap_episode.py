@@ -66,6 +66,15 @@ def test_observations_without_images_keep_everything_else(tmp_path):
     np.testing.assert_array_equal(episode.actions, actions)
 
 
+def test_an_episode_without_any_image_reads_as_empty_views(tmp_path):
+    observation = FakeEnvSpec().build("Lift").reset(1)
+    writer = EpisodeWriter(tmp_path / "e.mcap")
+    writer.add_observation(dataclasses.replace(observation, agentview=None, wrist=None))
+    writer.finish(_meta(0))
+    episode = read_episode(tmp_path / "e.mcap")
+    assert episode.image_steps.tolist() == [] and episode.images["wrist"].shape == (0, 8, 8, 3)
+
+
 def test_images_record_that_disagrees_with_the_camera_messages_is_refused(tmp_path):
     _write_episode(tmp_path / "e.mcap", steps=3, rendered=lambda t: t == 0, image_steps=[0, 2])
     with pytest.raises(CorruptEpisodeError, match=r"e\.mcap: /camera/global holds other observations"):
