@@ -168,8 +168,9 @@ def encode_collection(collection: Artifact, rows: Sequence[dict], encoder: Froze
     usable = [row for row in sorted(rows, key=lambda r: r["episode_id"])
               if row["outcome"] != "censored" and row["length"] > 0]
     for row in tqdm(usable, desc="encode", unit="ep", dynamic_ncols=True):
-        episode = read_episode(episode_file(collection, row))
-        episode.require_every_image(episode_file(collection, row))
+        path = episode_file(collection, row)
+        episode = read_episode(path)
+        episode.require_every_image(path)
         _encode_episode(episode, encoder, local_offset, fractions, batch_size, shift_copies, shift_pixels, acc)
     d_v, n_v = encoder.cfg.hidden_size, encoder.cfg.num_visual_tokens
     empty = torch.empty(0, n_v, d_v, dtype=torch.float16)

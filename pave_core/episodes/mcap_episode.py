@@ -192,8 +192,8 @@ class EpisodeWriter:
         self._tmp.unlink(missing_ok=True)
 
 
-def _read_meta(reader, path: Path) -> EpisodeMeta:
-    records = [m for m in reader.iter_metadata() if m.name == "episode"]
+def _read_meta(metadata: list, path: Path) -> EpisodeMeta:
+    records = [m for m in metadata if m.name == "episode"]
     if len(records) != 1:
         raise CorruptEpisodeError(f"{path}: expected one 'episode' metadata record, found {len(records)}")
     try:
@@ -202,9 +202,9 @@ def _read_meta(reader, path: Path) -> EpisodeMeta:
         raise CorruptEpisodeError(f"{path}: bad episode metadata ({err})") from None
 
 
-def _read_image_steps(reader, path: Path, length: int) -> list[int]:
+def _read_image_steps(metadata: list, path: Path, length: int) -> list[int]:
     """The observations that have images: 0..length, or the ``images`` record's list."""
-    records = [m for m in reader.iter_metadata() if m.name == "images"]
+    records = [m for m in metadata if m.name == "images"]
     if not records:
         return list(range(length + 1))
     try:
@@ -221,7 +221,7 @@ def read_episode_meta(path: Path | str) -> EpisodeMeta:
     path = Path(path)
     try:
         with open(path, "rb") as handle:
-            return _read_meta(make_reader(handle), path)
+            return _read_meta(list(make_reader(handle).iter_metadata()), path)
     except (McapError, OSError, EOFError, ValueError) as err:
         if isinstance(err, CorruptEpisodeError):
             raise
@@ -234,8 +234,9 @@ def read_episode(path: Path | str) -> Episode:
     try:
         with open(path, "rb") as handle:
             reader = make_reader(handle, validate_crcs=True)
-            meta = _read_meta(reader, path)
-            image_steps = _read_image_steps(reader, path, meta.length)
+            metadata = list(reader.iter_metadata())  # one pass over the file's metadata records
+            meta = _read_meta(metadata, path)
+            image_steps = _read_image_steps(metadata, path, meta.length)
             images: dict[str, list[np.ndarray]] = {view: [] for view in CAMERA_TOPICS}
             indices: dict[str, list[int]] = {view: [] for view in CAMERA_TOPICS}
             view_of = {topic: view for view, topic in CAMERA_TOPICS.items()}
