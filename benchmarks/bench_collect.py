@@ -215,16 +215,16 @@ def bench_eval_frames(actor_dir: Path, tasks, n_episodes: int, image_size: int) 
     for task in tasks:
         env = SimEnvSpec(image_size).build(task)
         controller = PolicySpec(actor_dir=str(actor_dir), policy_version="bench").build(task)
+        settings = {all_frames: CollectSettings(SimEnvSpec(image_size), {task: get_task(task).horizon}, "bench",
+                                                all_frames) for all_frames in (True, False)}
         seconds, steps, same, successes = {True: 0.0, False: 0.0}, 0, True, 0
         with tempfile.TemporaryDirectory() as tmp:
             for i, state in enumerate(init_state_ids("heldout", n_episodes)):
                 episodes = {}
                 for all_frames in ((True, False) if i % 2 == 0 else (False, True)):
-                    settings = CollectSettings(SimEnvSpec(image_size), {task: get_task(task).horizon}, "bench",
-                                               all_frames)
                     path = Path(tmp) / f"{state}-{all_frames}.mcap"
                     start = time.perf_counter()
-                    run_episode(env, controller, EpisodeJob(task, state, "heldout", 0), settings, path)
+                    run_episode(env, controller, EpisodeJob(task, state, "heldout", 0), settings[all_frames], path)
                     seconds[all_frames] += time.perf_counter() - start
                     episodes[all_frames] = read_episode(path)
                 every, decisions = episodes[True], episodes[False]
