@@ -35,8 +35,24 @@ def test_a_profile_is_composed_first_and_names_the_experiment():
     assert yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=lift", *entry["set"]]))["sim"]["tasks"] == ["Lift"]
 
 
+def _exp_show():
+    return json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
+
+
+def _revs(shown):
+    return [rev for baseline in shown for group in baseline.get("experiments") or [] for rev in group["revs"]]
+
+
+def _with_e_s2_at_round_3(shown):
+    """As if e-s2 had run 3 rounds and only its last evaluation, r3, were left."""
+    (data,) = [rev["data"] for rev in _revs(shown) if rev.get("name") == "e-s2"]
+    data["params"]["params.yaml"]["data"]["rounds"] = 3
+    data["metrics"]["data/r3/metrics.json"] = data["metrics"].pop("data/r1/metrics.json")
+    return shown
+
+
 def test_tabulate_means_and_standard_deviations_over_seeds():
-    shown = json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
+    shown = _exp_show()
     entry = {"name": "e", "set": [], "rows": {"base": "base row", "last": "last row"}}
     table = ablations.tabulate([entry, {"name": "missing", "set": [], "rows": {"base": "x"}}], shown, [1, 2])
     lines = table.splitlines()
@@ -48,24 +64,14 @@ def test_tabulate_means_and_standard_deviations_over_seeds():
 
 
 def test_tabulate_names_the_round_of_last_rows_and_shows_mixed_rounds():
-    shown = json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
-    revs = [rev for baseline in shown for group in baseline.get("experiments") or [] for rev in group["revs"]]
-    (data,) = [rev["data"] for rev in revs if rev.get("name") == "e-s2"]
-    # as if e-s2 had run 3 rounds: its last evaluation is r3
-    data["params"]["params.yaml"]["data"]["rounds"] = 3
-    data["metrics"]["data/r3/metrics.json"] = data["metrics"].pop("data/r1/metrics.json")
+    shown = _with_e_s2_at_round_3(_exp_show())
     entry = {"name": "e", "set": [], "rows": {"last": "last row"}}
     (row,) = ablations.tabulate([entry], shown, [1, 2]).splitlines()[2:]
     assert row.startswith("| last row | e (rounds 1, 3) | 1, 2 |")
 
 
 def test_rounds_rows_read_every_round_and_show_the_seeds_that_reached_it():
-    shown = json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
-    revs = [rev for baseline in shown for group in baseline.get("experiments") or [] for rev in group["revs"]]
-    (data,) = [rev["data"] for rev in revs if rev.get("name") == "e-s2"]
-    # as if e-s2 had run 3 rounds and only its r3 evaluation were left: round 1 has e-s1 alone, round 2 nobody
-    data["params"]["params.yaml"]["data"]["rounds"] = 3
-    data["metrics"]["data/r3/metrics.json"] = data["metrics"].pop("data/r1/metrics.json")
+    shown = _with_e_s2_at_round_3(_exp_show())  # round 1 has e-s1 alone, round 2 nobody
     entry = {"name": "e", "set": [], "rows": {"base": "base row", "last": "last row"}}
     lines = ablations.tabulate([entry], shown, [1, 2], kinds=("rounds",)).splitlines()[2:]
     assert lines == ["| base row | e (round 0) | 1, 2 | 15.0 ± 7.1 | 10.0 / 20.0 | 15.0 ± 7.1 |",
@@ -78,12 +84,9 @@ def test_a_tag_names_the_queued_experiments_and_the_table_reads_those():
     entry = {"name": "full", "set": [], "rows": {"base": "base row"}}
     (command,) = ablations.queue_commands([entry], [1], ["evaluate@3"], common=["rounds=3"], tag="rounds3")
     assert command[4:8] == ["-n", "full-rounds3-s1", "-S", "rounds=3"]
-    shown = json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
-    for baseline in shown:
-        for group in baseline.get("experiments") or []:
-            for rev in group["revs"]:
-                if rev.get("name") == "e-s1":
-                    rev["name"] = "e-t-s1"
+    shown = _exp_show()
+    (rev,) = [rev for rev in _revs(shown) if rev.get("name") == "e-s1"]
+    rev["name"] = "e-t-s1"
     entry = {"name": "e", "set": [], "rows": {"base": "base row"}}
     assert ablations.tabulate([entry], shown, [1, 2], tag="t").splitlines()[2] == \
         "| base row | e (base) | 1 | 10.0 | 10.0 | 10.0 |"
