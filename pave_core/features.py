@@ -35,6 +35,7 @@ from pave_core.episodes.manifest import episode_file, write_parquet
 from pave_core.episodes.mcap_episode import Episode, read_episode
 from pave_core.models.config import EncoderConfig
 from pave_core.models.encoder import FrozenVisualEncoder
+from pave_core.models.seeding import seeded
 from pave_core.targets import paired_target_table
 
 FEATURES_FILE = "features.safetensors"
@@ -56,9 +57,10 @@ TARGETS_SCHEMA = pa.schema([
 
 
 def build_encoder(cfg: EncoderConfig, init_seed: int) -> FrozenVisualEncoder:
-    """The frozen encoder: local weights if configured, else a seeded random init."""
-    torch.manual_seed(init_seed)
-    return FrozenVisualEncoder(cfg)
+    """The frozen encoder: local weights if configured, else a random init drawn from model.init_seed
+    (the same stream an actor built with that seed draws its encoder from)."""
+    with seeded(init_seed, "encoder"):
+        return FrozenVisualEncoder(cfg)
 
 
 def save_encoder(encoder: FrozenVisualEncoder, path: Path) -> None:

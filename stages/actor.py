@@ -73,7 +73,7 @@ def train_into(dest: Path, round: int, params: Params, config_hash: str, config:
         log = train_actor(config, demos.file(ENCODER_FILE), data, tmp, steps=steps, batch_size=hp.batch_size,
                           lr=hp.lr, weight_decay=hp.weight_decay, warmup_steps=hp.warmup_steps,
                           label_dropout=hp.label_dropout, seed=hp.seed, log_every=hp.log_every,
-                          init_from=init_from.path if init_from is not None else None,
+                          init_seed=params.model.init_seed, init_from=init_from.path if init_from is not None else None,
                           curriculum_tasks=curriculum_tasks, curriculum_steps=curriculum_steps)
         write_parquet(pa.Table.from_pylist(log), tmp / TRAIN_LOG_FILE)
     return dest

@@ -20,6 +20,7 @@ from pave_core.models.backbone import WorldActionBackbone
 from pave_core.models.config import ActorConfig
 from pave_core.models.encoder import FrozenVisualEncoder
 from pave_core.models.predictors import LocalPredictor, MultiHorizonPredictor, masked_cosine_loss
+from pave_core.models.seeding import ActorSeeds, seeded
 
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
@@ -49,21 +50,27 @@ def actor_loss(fm: Tensor, local: Tensor, mh: Tensor, lambda_local: float, lambd
 class WorldActionActor(nn.Module):
     """Frozen V-JEPA 2 -> frozen projector -> Qwen2 + LoRA -> flow DiT; predictors for training only."""
 
-    def __init__(self, config: ActorConfig, load_pretrained: bool = True) -> None:
+    def __init__(self, config: ActorConfig, load_pretrained: bool = True, seeds: ActorSeeds | None = None) -> None:
+        """``seeds`` (model.init_seed, actor.seed): frozen parts from the first, trainable parts from
+        the second, each from its own stream; None draws everything from torch's RNG as it is."""
         super().__init__()
         self.config = config
         d_v, d_l = config.encoder.hidden_size, config.backbone.hidden_size
-        self.encoder = FrozenVisualEncoder(config.encoder, load_pretrained)
-        self.backbone = WorldActionBackbone(config.backbone, d_v, config.num_placeholders, load_pretrained)
-        self.action_expert = ActionExpert(
-            config.action_expert, config.chunk_size, config.action_dim, d_l, config.proprio_dim
-        )
+        frozen, trainable = seeds if seeds is not None else (None, None)
+        with seeded(frozen, "encoder"):
+            self.encoder = FrozenVisualEncoder(config.encoder, load_pretrained)
+        self.backbone = WorldActionBackbone(config.backbone, d_v, config.num_placeholders, load_pretrained, seeds)
+        with seeded(trainable, "action_expert"):
+            self.action_expert = ActionExpert(
+                config.action_expert, config.chunk_size, config.action_dim, d_l, config.proprio_dim
+            )
         # A branch whose weight is 0 is not built at all, so it costs nothing and is not counted.
         hidden = config.predictor_hidden_size
-        self.local_predictor = LocalPredictor(d_l, hidden, d_v) if config.lambda_local > 0 else None
-        self.mh_predictor = (
-            MultiHorizonPredictor(d_l, hidden, d_v, config.num_horizons) if config.lambda_mh > 0 else None
-        )
+        with seeded(trainable, "predictors"):
+            self.local_predictor = LocalPredictor(d_l, hidden, d_v) if config.lambda_local > 0 else None
+            self.mh_predictor = (
+                MultiHorizonPredictor(d_l, hidden, d_v, config.num_horizons) if config.lambda_mh > 0 else None
+            )
 
     def forward_train(self, batch: ActorBatch) -> dict[str, Tensor]:
         """eq. 12 on one batch; returns the total and its three terms (a skipped term is 0)."""

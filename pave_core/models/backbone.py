@@ -8,6 +8,7 @@ from torch import Tensor, nn
 from transformers import Qwen2Config, Qwen2Model
 
 from pave_core.models.config import BackboneConfig, require_matching
+from pave_core.models.seeding import ActorSeeds, seeded
 
 
 def _build_qwen(cfg: BackboneConfig, load_pretrained: bool) -> Qwen2Model:
@@ -24,21 +25,28 @@ class WorldActionBackbone(nn.Module):
     """Builds [w_0; P(E(o_t)); w_{1:L}; c_t; q^a_{1:P}] and returns (V_t, M_t)."""
 
     def __init__(
-        self, cfg: BackboneConfig, visual_dim: int, num_placeholders: int, load_pretrained: bool = True
+        self, cfg: BackboneConfig, visual_dim: int, num_placeholders: int, load_pretrained: bool = True,
+        seeds: ActorSeeds | None = None,
     ) -> None:
+        """``seeds``: the frozen projector and Qwen base are drawn from ``seeds.frozen``, the LoRA
+        adapters and placeholders from ``seeds.trainable``; None draws all from torch's RNG as is."""
         super().__init__()
-        # Frozen, as in the paper: the visual interface to Qwen is fixed and only LoRA adapts.
-        self.projector = nn.Linear(visual_dim, cfg.hidden_size).requires_grad_(False)
+        frozen, trainable = seeds if seeds is not None else (None, None)
+        with seeded(frozen, "backbone"):
+            # Frozen, as in the paper: the visual interface to Qwen is fixed and only LoRA adapts.
+            self.projector = nn.Linear(visual_dim, cfg.hidden_size).requires_grad_(False)
+            qwen = _build_qwen(cfg, load_pretrained)
         lora = LoraConfig(
             r=cfg.lora_rank,
             lora_alpha=cfg.lora_alpha,
             lora_dropout=cfg.lora_dropout,
             target_modules=list(cfg.lora_target_modules),
         )
-        # get_peft_model freezes every base weight (token embeddings included) and adds LoRA.
-        self.qwen = get_peft_model(_build_qwen(cfg, load_pretrained), lora)
-        # Same scale as Qwen's own embedding init, so placeholders start like ordinary tokens.
-        self.placeholders = nn.Parameter(torch.randn(num_placeholders, cfg.hidden_size) * 0.02)
+        with seeded(trainable, "lora"):
+            # get_peft_model freezes every base weight (token embeddings included) and adds LoRA.
+            self.qwen = get_peft_model(qwen, lora)
+            # Same scale as Qwen's own embedding init, so placeholders start like ordinary tokens.
+            self.placeholders = nn.Parameter(torch.randn(num_placeholders, cfg.hidden_size) * 0.02)
 
     def forward(self, visual_tokens: Tensor, prompt_ids: Tensor, prompt_mask: Tensor) -> tuple[Tensor, Tensor]:
         """visual (B,N_v,d_v), prompt ids/mask (B,L) right-padded -> V_t (B,N_v,d_l), M_t (B,P,d_l)."""

@@ -28,6 +28,7 @@ from tqdm import tqdm
 from pave_core.features import Features
 from pave_core.models.actor import WEIGHTS_FILE, ActorBatch, WorldActionActor, parameter_counts, save_actor
 from pave_core.models.config import ActorConfig
+from pave_core.models.seeding import ActorSeeds
 from pave_core.models.tokenizer import build_word_tokenizer, load_tokenizer, tokenize_prompts
 from pave_core.normalizer import NORMALIZER_FILE, ActionScaling, Normalizer
 from pave_core.sim.tasks import TASKS
@@ -219,13 +220,15 @@ def _learning_rate(step: int, base: float, warmup: int, total: int) -> float:
 
 def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_dir: Path, *, steps: int,
                 batch_size: int, lr: float, weight_decay: float, warmup_steps: int, label_dropout: float,
-                seed: int, log_every: int, init_from: Path | None = None,
+                seed: int, log_every: int, init_seed: int = 0, init_from: Path | None = None,
                 curriculum_tasks: Sequence[str] = (), curriculum_steps: int = 0) -> list[dict]:
     """Train and save an actor into ``out_dir``; returns the training log rows.
 
-    The first ``curriculum_steps`` updates sample only anchors of ``curriculum_tasks``."""
-    torch.manual_seed(seed)
-    actor = WorldActionActor(config, load_pretrained=init_from is None)
+    Frozen parts are drawn from ``init_seed`` (model.init_seed), trainable parts, batches, label
+    dropout and flow noise from ``seed`` (actor.seed). The first ``curriculum_steps`` updates sample
+    only anchors of ``curriculum_tasks``."""
+    actor = WorldActionActor(config, load_pretrained=init_from is None, seeds=ActorSeeds(init_seed, seed))
+    torch.manual_seed(seed)  # flow noise and time of forward_train
     if init_from is not None:  # later rounds restart from the base actor (sec. 3.3)
         actor.load_state_dict(load_file(init_from / WEIGHTS_FILE), strict=True)
     # the encoder that made the cached features is the one the deployed actor must run
