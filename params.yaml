@@ -55,8 +55,9 @@ actor:
   log_every: 50
   threads: 1
 evaluate:
+  split: heldout
   episodes_per_task: 50
-  execute_steps: 8
+  execute_steps: 20
   condition: positive
   seed: 0
   workers: 2
@@ -74,26 +75,34 @@ robustness:
   episodes_per_task: 10
   strength: 1.0
   seed: 0
+conditions:
+  episodes_per_task: 20
 report:
   latency_calls: 50
 collect_rollouts:
   episodes_per_task: 16
-  execute_steps: 8
+  execute_steps: 20
   seed: 0
   workers: 2
+  correct_after: 0
+  correct_min_progress: 0.02
 critic:
   kind: distributional
   steps: 1500
   batch_size: 64
   lr: 0.0003
-  cross_fit_folds: 0
+  scoring: in_sample
+  cross_fit_folds: 4
   calibration_bins: 10
   seed: 0
+  workers: 2
 advantages:
   n_step: 20
+  untie_n_from_h: false
 relabel:
   top_fraction: 0.3
-  unlabelled: false
+  mode: critic
+  label_without_outcome_variance: false
 evolve:
   demo_share: 0.75
   steps: 6000

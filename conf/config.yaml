@@ -33,7 +33,8 @@ model:
   # Local weights directories (nothing is ever downloaded): V-JEPA 2 and Qwen2(.5).
   encoder_path: null
   backbone_path: null
-  # Seed of the random-init frozen parts (the encoder when no weights are given, the projector).
+  # Seed of every frozen part drawn at random: the encoder when no weights are given, the
+  # projector, the Qwen base and its token embeddings (actor.seed draws only the trainable parts).
   init_seed: 0
   # Encoder patch side in pixels; null keeps the preset's (16: a 4x4 grid per 64 px view).
   patch_size: null
@@ -78,6 +79,8 @@ actor:
   warmup_steps: 200
   # Probability a labelled condition is dropped to null (paper: 0.3).
   label_dropout: 0.3
+  # Trainable parts' init (LoRA, placeholders, action expert, predictors), batches, dropout, flow
+  # noise. The frozen parts are model.init_seed's, so seeds of an experiment differ in training only.
   seed: 0
   # Capacity checks (README, "Measured"); null keeps the model preset's size. DiT depth, DiT width
   # (one head per 32 channels), and the Qwen LoRA rank (alpha = 2 x rank).
@@ -90,10 +93,13 @@ actor:
   threads: 1
 
 evaluate:
-  # Held-out initial states per task (20 cannot tell a 10-point difference apart; DESIGN.md sec. 7).
+  # heldout: the report's states (Appendix A); dev: tuning and model selection. Every default was
+  # chosen on dev (README, "Which split chose what"); heldout is only ever reported.
+  split: heldout
+  # Initial states per task (20 cannot tell a 10-point difference apart; DESIGN.md sec. 7).
   episodes_per_task: 50
-  # Actions of each 20-step chunk executed before the next chunk is sampled.
-  execute_steps: 8
+  # Actions of each 20-step chunk executed before the next chunk is sampled (Table 1: 20).
+  execute_steps: 20
   # Advantage condition at test time (paper: positive; Table 8 also reports null and negative).
   condition: positive
   seed: 0
@@ -115,6 +121,11 @@ robustness:
   strength: 1.0
   seed: 0
 
+conditions:
+  # Test-condition sensitivity (Table 8): each round's actor also runs under the other advantage
+  # conditions on the first states of the evaluation, so positive, negative and null are paired.
+  episodes_per_task: 20
+
 report:
   # Timed batch-1 policy calls for the online-efficiency table (the paper's Table 5).
   latency_calls: 50
@@ -123,9 +134,16 @@ collect_rollouts:
   # New evolution-split episodes per task and round, with the previous round's actor (positive
   # condition). Paper: 96 episodes per round over its suites.
   episodes_per_task: 16
-  execute_steps: 8
+  # Actions of each chunk executed (Table 1: 20, so every N = H = 20 advantage window of a chunk
+  # start is one chunk the policy emitted).
+  execute_steps: 20
   seed: 0
   workers: 2
+  # Simulated corrections: after this many steps without task progress (robosuite's shaped
+  # reward rising by correct_min_progress over its best) the scripted expert finishes the rollout,
+  # as `correction` steps, labelled positive (0 = off).
+  correct_after: 0
+  correct_min_progress: 0.02
 
 critic:
   # distributional: 201 two-hot bins on [-1, 0] (paper); scalar: regression (Table 12 ablation).
@@ -134,22 +152,32 @@ critic:
   steps: 1500
   batch_size: 64
   lr: 3.0e-4
-  # 0: in-sample scoring as in the paper; K >= 2: trajectory-level K-fold cross-fitting.
-  cross_fit_folds: 0
-  # Bins of the calibration diagnostic (predicted V against realised normalised return).
+  # Values the advantages use: in_sample (one critic scores its own pool, the paper) or cross_fit
+  # (each episode scored by a critic that never trained on it).
+  scoring: in_sample
+  # Folds of the trajectory-level cross-fit, trained every round for the label diagnostics.
+  cross_fit_folds: 4
+  # Bins of the calibration diagnostic (cross-fitted V against realised normalised return).
   calibration_bins: 10
   seed: 0
+  # Processes training the in-sample and the cross-fit critics side by side (same bytes).
+  workers: 2
 
 advantages:
-  # N of the N-step target (paper: N = H = 20, the chunk length).
+  # N of the N-step target (paper: N = H = 20, the chunk length); another N needs untie_n_from_h.
   n_step: 20
+  untie_n_from_h: false
 
 relabel:
   # Share of each task's eligible chunks labelled positive (paper: top 30%).
   top_fraction: 0.3
-  # true: the unlabelled multi-round BC control of Table 8 (same chunks, all under the null
-  # condition; evaluate it with evaluate.condition=null).
-  unlabelled: false
+  # critic: the paper's labels. Controls (conf/ablations.yaml): unlabelled (Table 8's multi-round
+  # BC, every chunk null), success_filtered (demos + successful rollouts, null), oracle (chunks of
+  # successful episodes positive, of failed ones negative). Evaluate the null ones with null.
+  mode: critic
+  # false: a task whose pooled episodes all had one outcome is trained under null (its critic
+  # targets depend on t alone, so a ranking would be noise), with a warning.
+  label_without_outcome_variance: false
 
 evolve:
   # Share of every actor batch drawn from demonstrations in rounds >= 1 (paper: 3:1 = 0.75).

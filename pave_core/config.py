@@ -71,12 +71,24 @@ class CollectDemoParams(_Section):
     workers: int = Field(default=2, ge=1, le=64, description="Simulator worker processes.")
 
 
+# H, the actor's action chunk (Table 1: 20 x 7). Both model presets use it, and the N-step
+# advantage is tied to it (N = H, sec. 3.2); pave_core/models/config.py checks the presets agree.
+ACTION_CHUNK = 20
+
+
 class CollectRolloutsParams(_Section):
     episodes_per_task: int = Field(default=16, ge=1, le=100_000,
                                    description="New evolution episodes per task and round (paper: 96 in all).")
-    execute_steps: int = Field(default=8, ge=1, le=20, description="Actions of each chunk executed.")
+    execute_steps: int = Field(default=ACTION_CHUNK, ge=1, le=ACTION_CHUNK, description=(
+        "Actions of each chunk executed before the next is sampled (Table 1: execution horizon 20)."))
     seed: int = Field(default=0, description="Seed of the flow-sampling noise.")
     workers: int = Field(default=2, ge=1, le=64)
+    correct_after: int = Field(default=0, ge=0, description=(
+        "Simulated corrections (the paper's interventions): once a rollout has made no task progress "
+        "(robosuite's shaped reward) for this many steps, the scripted expert takes over and finishes "
+        "it; its steps are `correction` segments, labelled positive. 0 = off."))
+    correct_min_progress: float = Field(default=0.02, gt=0.0, description=(
+        "Rise of the shaped reward over its best so far that counts as progress for correct_after."))
 
 
 class CriticParams(_Section):
@@ -85,22 +97,38 @@ class CriticParams(_Section):
     steps: int = Field(default=1500, ge=1, description="Updates of each fresh critic (paper: 8,000).")
     batch_size: int = Field(default=64, ge=1)
     lr: float = Field(default=3e-4, gt=0.0)
-    cross_fit_folds: int = Field(
-        default=0, ge=0, le=20, description="0: in-sample scoring (paper); K>=2: each episode scored by a "
-        "critic trained on the other K-1 folds of episodes.")
+    scoring: Literal["in_sample", "cross_fit"] = Field(default="in_sample", description=(
+        "Which values the advantages and labels use: one critic scoring its own training pool (the "
+        "paper), or trajectory-level cross-fitting (each episode scored by a critic that never saw it)."))
+    cross_fit_folds: int = Field(default=4, ge=2, le=20, description=(
+        "K of the trajectory-level cross-fit. Its critics are always trained, so that the label "
+        "diagnostics compare in-sample against held-out-episode scoring every round."))
     calibration_bins: int = Field(default=10, ge=2)
     seed: int = 0
+    workers: int = Field(default=2, ge=1, le=64, description=(
+        "Processes training the in-sample and cross-fit critics side by side (the same bytes)."))
 
 
 class AdvantageParams(_Section):
-    n_step: int = Field(default=20, ge=1, description="N of eq. 16 (paper: N = H = 20).")
+    n_step: int = Field(default=ACTION_CHUNK, ge=1, description="N of eq. 16 (paper: N = H = 20).")
+    untie_n_from_h: bool = Field(default=False, description=(
+        "Allow n_step to differ from the action chunk H (an ablation; the paper ties N = H)."))
+
+
+RelabelMode = Literal["critic", "unlabelled", "success_filtered", "oracle"]  # pave_core.labels.label_table
 
 
 class RelabelParams(_Section):
     top_fraction: float = Field(default=0.3, gt=0.0, le=1.0,
                                 description="Share of eligible chunks per task labelled positive (paper: 0.3).")
-    unlabelled: bool = Field(default=False, description=(
-        "The unlabelled multi-round BC control (Table 8): every trained chunk under the null condition."))
+    mode: RelabelMode = Field(default="critic", description=(
+        "critic: the paper's top-fraction labels. Controls: unlabelled (multi-round BC, every chunk "
+        "null, Table 8), success_filtered (BC on demos and successful rollouts, null), oracle "
+        "(chunks of successful episodes positive, of failed ones negative: the ceiling for a critic)."))
+    label_without_outcome_variance: bool = Field(default=False, description=(
+        "Rank a task's chunks even when every pooled episode of it had the same outcome. Off: such a "
+        "task's chunks are trained under null (its critic targets depend on t alone, so a ranking "
+        "would be critic noise), with a warning."))
 
 
 class EvolveActorParams(_Section):
@@ -116,7 +144,9 @@ class ModelParams(_Section):
         default="tiny", description="tiny: CPU default; paper: Table 1 sizes (needs local weights).")
     encoder_path: str | None = Field(default=None, description="Local V-JEPA 2 weights directory.")
     backbone_path: str | None = Field(default=None, description="Local Qwen2(.5) weights directory.")
-    init_seed: int = Field(default=0, description="Seed of every random-init frozen part (encoder, projector).")
+    init_seed: int = Field(default=0, description=(
+        "Seed of every frozen part drawn at random: the encoder without local weights, the projector, "
+        "the Qwen base and its token embeddings. actor.seed never touches them."))
     # A visual-token count check (README, "Measured"): None keeps the preset's 16 px patches.
     patch_size: int | None = Field(default=None, ge=1, description=(
         "Encoder patch side in pixels; must divide its crop size (tiny: 64 px; 16 = 2x16 visual tokens, 8 = 2x64)."))
@@ -172,7 +202,9 @@ class ActorParams(_Section):
     warmup_steps: int = Field(default=200, ge=0)
     label_dropout: float = Field(default=0.3, ge=0.0, le=1.0,
                                  description="Probability a labelled condition is dropped to null (sec. 3.3).")
-    seed: int = Field(default=0, description="Seed of trainable-weight init, sampling and flow noise.")
+    seed: int = Field(default=0, description=(
+        "Seed of the trainable parts' init (LoRA, placeholders, action expert, predictors), batch "
+        "sampling, label dropout and flow noise; the frozen parts are model.init_seed's."))
     # Capacity checks (README, "Measured"): None keeps the model preset's size.
     action_expert_layers: int | None = Field(default=None, ge=1, description="DiT depth (tiny 3, paper 16).")
     action_expert_width: int | None = Field(default=None, ge=32, multiple_of=32, description=(
@@ -201,10 +233,16 @@ class ActorParams(_Section):
         return self
 
 
+EvaluationSplit = Literal["heldout", "dev"]
+
+
 class EvaluateParams(_Section):
-    episodes_per_task: int = Field(default=50, ge=1, description="Held-out initial states per task.")
-    execute_steps: int = Field(default=8, ge=1, le=20,
-                               description="Actions of each 20-step chunk executed before replanning.")
+    split: EvaluationSplit = Field(default="heldout", description=(
+        "Initial states evaluated: heldout (the report, Appendix A) or dev (tuning and model "
+        "selection: every choice is made here, never on heldout)."))
+    episodes_per_task: int = Field(default=50, ge=1, description="Initial states per task.")
+    execute_steps: int = Field(default=ACTION_CHUNK, ge=1, le=ACTION_CHUNK, description=(
+        "Actions of each 20-step chunk executed before replanning (Table 1: 20)."))
     condition: Literal["positive", "null", "negative"] = Field(
         default="positive", description="Advantage condition at test time (paper: positive).")
     seed: int = Field(default=0, description="Seed of the flow-sampling noise.")
@@ -228,6 +266,12 @@ class RobustnessParams(_Section):
         "perturbed episodes are paired."))
     strength: float = Field(default=1.0, ge=0.0, description="Multiplies every perturbation's magnitude.")
     seed: int = Field(default=0, description="Seed of the per-episode perturbation draws.")
+
+
+class ConditionsParams(_Section):
+    episodes_per_task: int = Field(default=20, ge=1, description=(
+        "Initial states per task (the first of evaluate's) on which each round's actor is also "
+        "tested under the other conditions (Table 8): positive, negative and null on the same states."))
 
 
 class ReportParams(_Section):
@@ -255,6 +299,7 @@ class Params(_Section):
     actor: ActorParams = ActorParams()
     evaluate: EvaluateParams = EvaluateParams()
     robustness: RobustnessParams = RobustnessParams()
+    conditions: ConditionsParams = ConditionsParams()
     report: ReportParams = ReportParams()
     collect_rollouts: CollectRolloutsParams = CollectRolloutsParams()
     critic: CriticParams = CriticParams()
@@ -268,6 +313,14 @@ class Params(_Section):
         if missing:
             raise ValueError(f"actor.curriculum_tasks {missing} are not in sim.tasks {self.sim.tasks} (no "
                              "curriculum: actor.curriculum_tasks=[] actor.curriculum_steps=0)")
+        return self
+
+    @model_validator(mode="after")
+    def _n_step_is_the_chunk(self) -> "Params":
+        if self.advantages.n_step != ACTION_CHUNK and not self.advantages.untie_n_from_h:
+            raise ValueError(f"advantages.n_step ({self.advantages.n_step}) differs from the action chunk H "
+                             f"({ACTION_CHUNK}): the paper ties N = H; set advantages.untie_n_from_h=true for "
+                             "that ablation")
         return self
 
     @model_validator(mode="after")

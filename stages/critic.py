@@ -1,5 +1,7 @@
-"""critic: a fresh value critic on all states of the pool D_<=r, its predictions V(s_t) for every
-pooled anchor, and calibration diagnostics (data/r<R>/critic)."""
+"""critic: a fresh value critic on all states of the pool D_<=r and its K cross-fit siblings, their
+predictions V(s_t) for every pooled anchor (values.parquet: ``value`` is the one critic.scoring
+picks, ``value_in_sample`` and ``value_cross_fit`` both), and the calibration of the cross-fitted
+values (data/r<R>/critic)."""
 
 from __future__ import annotations
 
@@ -44,17 +46,23 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
                       np.array([horizon[t] for t in frames["task"].to_pylist()]))
     hp = params.critic
     cfg = CriticConfig(kind=hp.kind)
-    values, fold, critics, log = score_pool(
+    scores = score_pool(
         cfg, states, np.asarray(frames["proprio"].to_pylist(), np.float32), y, frames["episode_id"].to_pylist(),
-        folds=hp.cross_fit_folds, steps=hp.steps, batch_size=hp.batch_size, lr=hp.lr, seed=hp.seed)
-    with ArtifactWriter(dest, kind="critic", stage="critic", round=round, config_hash=chash,
-                        inputs=[pool, base], extra={"trainable_parameters": critics[0].trainable_parameter_count(),
-                                                    "critic": cfg.model_dump()}) as tmp:
-        write_parquet(pa.table({"episode_id": frames["episode_id"], "t": frames["t"],
-                                "value": pa.array(values, pa.float64()), "target": pa.array(y, pa.float64()),
-                                "fold": pa.array(fold, pa.int32())}), tmp / VALUES_FILE)
-        (tmp / CALIBRATION_FILE).write_text(json.dumps(calibration_table(values, y, hp.calibration_bins), indent=2) + "\n")
-        write_parquet(pa.Table.from_pylist(log), tmp / "train_log.parquet")
-        for k, critic in enumerate(critics):
+        folds=hp.cross_fit_folds, steps=hp.steps, batch_size=hp.batch_size, lr=hp.lr, seed=hp.seed,
+        workers=hp.workers)
+    chosen = scores.in_sample if hp.scoring == "in_sample" else scores.cross_fit
+    with ArtifactWriter(dest, kind="critic", stage="critic", round=round, config_hash=chash, inputs=[pool, base],
+                        extra={"trainable_parameters": scores.critics[0].trainable_parameter_count(),
+                               "critic": cfg.model_dump(), "scoring": hp.scoring}) as tmp:
+        write_parquet(pa.table({
+            "episode_id": frames["episode_id"], "t": frames["t"], "value": pa.array(chosen, pa.float64()),
+            "value_in_sample": pa.array(scores.in_sample, pa.float64()),
+            "value_cross_fit": pa.array(scores.cross_fit, pa.float64()), "target": pa.array(y, pa.float64()),
+            "fold": pa.array(scores.fold, pa.int32())}), tmp / VALUES_FILE)
+        (tmp / CALIBRATION_FILE).write_text(
+            json.dumps(calibration_table(scores.cross_fit, y, hp.calibration_bins), indent=2) + "\n")
+        write_parquet(pa.Table.from_pylist(scores.log), tmp / "train_log.parquet")
+        # critic_0 scored in-sample; critic_<k+1> is cross-fit fold k's
+        for k, critic in enumerate(scores.critics):
             save_file({n: p.contiguous() for n, p in critic.state_dict().items()}, tmp / f"critic_{k}.safetensors")
     return dest

@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from pave_core.models.critic import CriticConfig, ValueCritic
-from pave_core.train.critic import calibration_table, episode_folds, score_pool, value_targets
+from pave_core.train.critic import calibration_table, episode_folds, predict_values, score_pool, value_targets
 
 torch.set_num_threads(1)
 
@@ -33,22 +33,47 @@ def _toy_pool(n_episodes=12, length=10, seed=0):
 def test_critic_learns_values_in_range(kind):
     ids, states, y = _toy_pool()
     proprio = np.zeros((len(y), 9), np.float32)
-    values, fold, critics, log = score_pool(CriticConfig(kind=kind, width=32, num_layers=1), states, proprio, y,
-                                            ids, folds=0, steps=300, batch_size=32, lr=3e-3, seed=0)
-    assert log[-1]["loss"] < log[0]["loss"]
-    assert np.all(values >= -1.0) and np.all(values <= 0.0) and np.all(fold == -1)
-    assert np.corrcoef(values, y)[0, 1] > 0.9
+    scores = score_pool(CriticConfig(kind=kind, width=32, num_layers=1), states, proprio, y, ids, folds=2,
+                        steps=300, batch_size=32, lr=3e-3, seed=0)
+    in_sample = [row["loss"] for row in scores.log if row["fold"] == -1]
+    assert in_sample[-1] < in_sample[0]
+    for values in (scores.in_sample, scores.cross_fit):
+        assert np.all(values >= -1.0) and np.all(values <= 0.0)
+        assert np.corrcoef(values, y)[0, 1] > 0.9
 
 
 def test_cross_fitting_scores_each_episode_with_a_critic_that_did_not_see_it():
     ids, states, y = _toy_pool()
     proprio = np.zeros((len(y), 9), np.float32)
-    values, fold, critics, _ = score_pool(CriticConfig(width=16, num_layers=1), states, proprio, y, ids,
-                                          folds=3, steps=20, batch_size=16, lr=1e-3, seed=0)
-    assert len(critics) == 3 and np.all(np.isfinite(values))
-    np.testing.assert_array_equal(fold, episode_folds(ids, 3))
-    for episode in set(ids):  # one fold per episode, and it is the fold left out when scoring it
-        assert len(set(fold[np.array(ids) == episode])) == 1
+    scores = score_pool(CriticConfig(width=16, num_layers=1), states, proprio, y, ids,
+                        folds=3, steps=20, batch_size=16, lr=1e-3, seed=0)
+    assert len(scores.critics) == 4 and np.all(np.isfinite(scores.cross_fit))
+    np.testing.assert_array_equal(scores.fold, episode_folds(ids, 3))
+    for episode in set(ids):  # one fold per episode
+        assert len(set(scores.fold[np.array(ids) == episode])) == 1
+    # balanced: 12 episodes in 3 folds of 4; the critic of fold k (critics[k + 1]) never saw fold k
+    assert sorted(np.bincount([scores.fold[ids.index(e)] for e in set(ids)]).tolist()) == [4, 4, 4]
+    held = np.flatnonzero(scores.fold == 0)
+    np.testing.assert_allclose(scores.cross_fit[held], predict_values(
+        scores.critics[1], states[torch.from_numpy(held)],
+        torch.zeros(len(held), 9)), rtol=1e-6)
+
+
+def test_critics_trained_in_two_processes_are_the_ones_trained_in_one():
+    ids, states, y = _toy_pool(n_episodes=4, length=5)
+    proprio = np.zeros((len(y), 9), np.float32)
+    kwargs = dict(folds=2, steps=10, batch_size=8, lr=1e-3, seed=3)
+    one = score_pool(CriticConfig(width=16, num_layers=1), states, proprio, y, ids, workers=1, **kwargs)
+    two = score_pool(CriticConfig(width=16, num_layers=1), states, proprio, y, ids, workers=2, **kwargs)
+    np.testing.assert_array_equal(one.in_sample, two.in_sample)
+    np.testing.assert_array_equal(one.cross_fit, two.cross_fit)
+
+
+def test_cross_fitting_needs_as_many_episodes_as_folds():
+    ids, states, y = _toy_pool(n_episodes=2, length=3)
+    with pytest.raises(ValueError, match="at least 3 episodes"):
+        score_pool(CriticConfig(width=16, num_layers=1), states, np.zeros((len(y), 9), np.float32), y, ids,
+                   folds=3, steps=1, batch_size=2, lr=1e-3, seed=0)
 
 
 def test_distributional_head_has_201_bins_and_expectation_in_range():

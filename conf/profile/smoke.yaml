@@ -37,3 +37,8 @@ collect_rollouts:
 
 critic:
   steps: 40
+  # 6 rollouts: two folds of three episodes
+  cross_fit_folds: 2
+
+conditions:
+  episodes_per_task: 1

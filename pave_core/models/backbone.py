@@ -48,8 +48,8 @@ class WorldActionBackbone(nn.Module):
             # Same scale as Qwen's own embedding init, so placeholders start like ordinary tokens.
             self.placeholders = nn.Parameter(torch.randn(num_placeholders, cfg.hidden_size) * 0.02)
 
-    def forward(self, visual_tokens: Tensor, prompt_ids: Tensor, prompt_mask: Tensor) -> tuple[Tensor, Tensor]:
-        """visual (B,N_v,d_v), prompt ids/mask (B,L) right-padded -> V_t (B,N_v,d_l), M_t (B,P,d_l)."""
+    def _hidden(self, visual_tokens: Tensor, prompt_ids: Tensor, prompt_mask: Tensor) -> Tensor:
+        """Last hidden states of the whole sequence (B, 1 + N_v + L - 1 + P, d_l)."""
         batch, num_visual = visual_tokens.shape[:2]
         num_placeholders = self.placeholders.shape[0]
         text = self.qwen.get_input_embeddings()(prompt_ids)
@@ -68,5 +68,22 @@ class WorldActionBackbone(nn.Module):
         # placeholders keep fixed indices; positions skip the padding, making a padded prompt
         # give exactly the hidden states of the unpadded one.
         positions = (mask.cumsum(dim=1) - 1).clamp(min=0)
-        hidden = self.qwen(inputs_embeds=embeds, attention_mask=mask, position_ids=positions).last_hidden_state
+        return self.qwen(inputs_embeds=embeds, attention_mask=mask, position_ids=positions).last_hidden_state
+
+    def forward(self, visual_tokens: Tensor, prompt_ids: Tensor, prompt_mask: Tensor) -> tuple[Tensor, Tensor]:
+        """visual (B,N_v,d_v), prompt ids/mask (B,L) right-padded -> V_t (B,N_v,d_l), M_t (B,P,d_l)."""
+        num_visual, num_placeholders = visual_tokens.shape[1], self.placeholders.shape[0]
+        hidden = self._hidden(visual_tokens, prompt_ids, prompt_mask)
         return hidden[:, 1 : 1 + num_visual], hidden[:, -num_placeholders:]
+
+    def state_tokens(self, visual_tokens: Tensor, prompt_ids: Tensor, prompt_mask: Tensor) -> Tensor:
+        """The critic's view of s_t = (o_t, l): V_t and, last, the hidden state of the prompt's last
+        real token (B, N_v + 1, d_l). Under the causal mask the visual positions see only w_0 of
+        the instruction; that last token has read all of it after the visual tokens."""
+        num_visual = visual_tokens.shape[1]
+        hidden = self._hidden(visual_tokens, prompt_ids, prompt_mask)
+        # w_0 sits before the visual tokens, w_1.. after them: the last real token's index
+        lengths = prompt_mask.sum(dim=1)
+        last = torch.where(lengths > 1, num_visual + lengths - 1, torch.zeros_like(lengths))
+        text_state = hidden[torch.arange(hidden.shape[0]), last]
+        return torch.cat([hidden[:, 1 : 1 + num_visual], text_state[:, None]], dim=1)

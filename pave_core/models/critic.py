@@ -1,8 +1,9 @@
 """Token-fusion state-value critic V_phi(s_t) (paper sec. 3.2, Table 12).
 
 The state s_t = (o_t, l, q_t) reaches the critic as the frozen backbone's hidden states of the
-visual tokens (frozen V-JEPA -> frozen projector -> frozen Qwen without LoRA, computed once per
-frame), plus eight proprioceptive tokens and one learned value-query token. A small trainable
+visual tokens and of the instruction's last token (frozen V-JEPA -> frozen projector -> frozen Qwen
+without LoRA, computed once per frame; under the causal mask only that last token has read the
+whole instruction), plus eight proprioceptive tokens and one learned value-query token. A small trainable
 transformer fuses them; the value query's output gives 201 logits over equally spaced supports on
 [-1, 0] (distributional, eq. 14-15) or one scalar (the regression ablation of Table 12). The critic
 sees no action, so it estimates V(s), not Q(s, a).

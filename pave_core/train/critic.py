@@ -5,12 +5,15 @@
    its LoRA adapters disabled, the bare instruction as text).
 2. ``value_targets``: y_t = G_t / (2 M_task) of every anchor (eq. 13).
 3. ``train_critic``: two-hot cross-entropy (eq. 14) or MSE for the scalar ablation.
-4. ``score_pool``: V(s_t) for every anchor, in-sample (the paper) or K-fold cross-fitted by episode.
+4. ``score_pool``: V(s_t) for every anchor, in-sample (the paper) and K-fold cross-fitted by episode
+   (both every round: the labels use one, the label diagnostics compare the two).
 """
 
 from __future__ import annotations
 
 import hashlib
+import multiprocessing as mp
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -30,15 +33,16 @@ CALIBRATION_FILE = "calibration.json"
 @torch.no_grad()
 def frozen_state_tokens(actor: WorldActionActor, tokenizer, current: torch.Tensor, instructions: Sequence[str],
                         batch_size: int = 256) -> torch.Tensor:
-    """(F, N_v, d_v) cached E(o_t) -> (F, N_v, d_l) frozen backbone states at the visual positions."""
+    """(F, N_v, d_v) cached E(o_t) -> (F, N_v + 1, d_l) frozen backbone states of s_t = (o_t, l): the
+    visual positions, then the instruction's last token (``WorldActionBackbone.state_tokens``)."""
     actor.eval()
     out = []
     with actor.backbone.qwen.disable_adapter():
-        for start in range(0, len(current), batch_size):
+        for start in tqdm(range(0, len(current), batch_size), desc="critic states", unit="batch",
+                          dynamic_ncols=True):
             ids, mask = tokenize_prompts(tokenizer, instructions[start:start + batch_size],
                                          ["null"] * len(instructions[start:start + batch_size]))
-            visual, _ = actor.backbone(current[start:start + batch_size].float(), ids, mask)
-            out.append(visual.half())
+            out.append(actor.backbone.state_tokens(current[start:start + batch_size].float(), ids, mask).half())
     return torch.cat(out)
 
 
@@ -89,35 +93,59 @@ def predict_values(critic: ValueCritic, states: torch.Tensor, proprio: torch.Ten
 
 
 def episode_folds(episode_ids: Sequence[str], folds: int) -> np.ndarray:
-    """Fold of each row's episode: a stable hash, so an episode keeps its fold across rounds."""
-    return np.array([int(hashlib.sha256(e.encode()).hexdigest(), 16) % folds for e in episode_ids])
+    """Fold of each row's episode: episodes in the order of their ids' sha256, dealt round-robin, so
+    folds differ in size by at most one episode and the assignment depends on the ids alone."""
+    order = sorted(set(episode_ids), key=lambda e: hashlib.sha256(e.encode()).hexdigest())
+    fold_of = {episode: rank % folds for rank, episode in enumerate(order)}
+    return np.array([fold_of[e] for e in episode_ids])
+
+
+@dataclass
+class PoolScores:
+    """V(s_t) of every pooled anchor, scored two ways (sec. 3.2 and its cross-fitted extension)."""
+
+    in_sample: np.ndarray  # one critic trained on every anchor scores them all (the paper)
+    cross_fit: np.ndarray  # each episode scored by the critic of the folds that did not hold it
+    fold: np.ndarray  # the cross-fit fold of each anchor's episode
+    critics: list[ValueCritic]  # the in-sample critic, then one per fold
+    log: list[dict]  # training losses; "fold" -1 = the in-sample critic
+
+
+def _train_job(job: tuple) -> tuple[ValueCritic, list[dict]]:
+    cfg, states, proprio, y, kwargs = job
+    torch.set_num_threads(1)  # the same bytes in a worker process as in the caller
+    return train_critic(cfg, states, proprio, y, **kwargs)
 
 
 def score_pool(cfg: CriticConfig, states: torch.Tensor, proprio_raw: np.ndarray, y: np.ndarray,
                episode_ids: Sequence[str], *, folds: int, steps: int, batch_size: int, lr: float,
-               seed: int) -> tuple[np.ndarray, np.ndarray, list[ValueCritic], list[dict]]:
-    """(V(s_t) of every anchor, the fold that scored it, the critics, the training log).
-
-    ``folds`` 0: one critic trained on all anchors scores them all (in-sample, as the paper);
-    K >= 2: each episode is scored by the critic that did not train on its fold."""
+               seed: int, workers: int = 1) -> PoolScores:
+    """Train the in-sample critic and the ``folds`` cross-fit critics (``workers`` processes at a
+    time; each critic's bytes do not depend on where it trained) and score every anchor with both."""
     mean, std = proprio_raw.mean(0), np.maximum(proprio_raw.std(0), 1e-3)
     proprio = torch.from_numpy((proprio_raw - mean) / std).float()
-    if folds == 0:
-        critic, log = train_critic(cfg, states, proprio, y, steps=steps, batch_size=batch_size, lr=lr, seed=seed)
-        return predict_values(critic, states, proprio), np.full(len(y), -1), [critic], log
     fold = episode_folds(episode_ids, folds)
-    values, critics, log = np.full(len(y), np.nan), [], []
+    subsets = [np.arange(len(y))] + [np.flatnonzero(fold != k) for k in range(folds)]
+    if len(set(episode_ids)) < folds:
+        raise ValueError(f"cross-fitting needs at least {folds} episodes (critic.cross_fit_folds), "
+                         f"the pool has {len(set(episode_ids))}")
+    jobs = [(cfg, states[torch.from_numpy(rows)], proprio[torch.from_numpy(rows)], y[rows],
+             {"steps": steps, "batch_size": batch_size, "lr": lr, "seed": seed + k,
+              "desc": "critic" if k == 0 else f"critic fold {k - 1}"})
+            for k, rows in enumerate(subsets)]
+    if workers > 1:
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            trained = pool.map(_train_job, jobs, chunksize=1)
+    else:
+        trained = [_train_job(job) for job in jobs]
+    critics = [critic for critic, _ in trained]
+    cross_fit = np.full(len(y), np.nan)
     for k in range(folds):
-        train = torch.from_numpy(np.flatnonzero(fold != k))
         held = np.flatnonzero(fold == k)
-        if len(train) == 0 or len(held) == 0:
-            raise ValueError(f"cross-fitting fold {k} of {folds} has no training or no scored episode")
-        critic, fold_log = train_critic(cfg, states[train], proprio[train], y[train.numpy()], steps=steps,
-                                        batch_size=batch_size, lr=lr, seed=seed + k, desc=f"critic fold {k}")
-        values[held] = predict_values(critic, states[torch.from_numpy(held)], proprio[torch.from_numpy(held)])
-        critics.append(critic)
-        log += [{**row, "fold": k} for row in fold_log]
-    return values, fold, critics, log
+        cross_fit[held] = predict_values(critics[k + 1], states[torch.from_numpy(held)], proprio[torch.from_numpy(held)])
+    log = [{**row, "fold": k - 1} for k, (_, rows) in enumerate(trained) for row in rows]
+    return PoolScores(in_sample=predict_values(critics[0], states, proprio), cross_fit=cross_fit, fold=fold,
+                      critics=critics, log=log)
 
 
 def calibration_table(values: np.ndarray, y: np.ndarray, bins: int) -> list[dict]:

@@ -34,6 +34,25 @@ def test_advantage_text_conditions_placeholders(actor, tokenizer, batch):
     assert not torch.allclose(states[0], states[1]) and not torch.allclose(states[0], states[2])
 
 
+def test_critic_state_includes_the_instruction(actor, tokenizer, batch, config):
+    """s_t = (o_t, l, q_t): the visual positions see only the instruction's first word under the
+    causal mask, so the critic's state ends with the last prompt token's state, which reads it all."""
+    tokens = batch["current_tokens"][:1].repeat(2, 1, 1)
+    ids, mask = tokenize_prompts(tokenizer, ["lift the red cube", "lift the red bowl"], ["null", "null"])
+    states = actor.backbone.state_tokens(tokens, ids, mask)
+    assert states.shape == (2, config.encoder.num_visual_tokens + 1, config.backbone.hidden_size)
+    visual, _ = actor.backbone(tokens, ids, mask)
+    torch.testing.assert_close(states[:, :-1], visual)
+    torch.testing.assert_close(states[0, :-1], states[1, :-1])  # same first word, same image
+    assert not torch.allclose(states[0, -1], states[1, -1])  # the instruction differs after it
+    # a padded prompt gives its unpadded state: the last real token is read, not the padding
+    short_ids, short_mask = tokenize_prompts(tokenizer, ["lift the cube", "pick up the block and place it in the bowl"],
+                                             ["null", "null"])
+    alone_ids, alone_mask = tokenize_prompts(tokenizer, ["lift the cube"], ["null"])
+    torch.testing.assert_close(actor.backbone.state_tokens(tokens, short_ids, short_mask)[:1],
+                               actor.backbone.state_tokens(tokens[:1], alone_ids, alone_mask), atol=1e-5, rtol=1e-5)
+
+
 def test_loads_local_qwen2_weights(tmp_path):
     cfg = BackboneConfig()
     torch.manual_seed(5)
