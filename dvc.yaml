@@ -102,6 +102,8 @@ stages:
     outs:
       - data/r0/eval
       - data/r0/media
+      - data/r0/outcomes.json:
+          cache: false
     metrics:
       - data/r0/metrics.json:
           cache: false
@@ -157,6 +159,8 @@ stages:
     outs:
       - data/blind/eval
       - data/blind/media
+      - data/blind/outcomes.json:
+          cache: false
     metrics:
       - data/blind/metrics.json:
           cache: false
@@ -291,6 +295,7 @@ stages:
         - data/r0/actor
         - stages/advantages.py
         - stages/common.py
+        - pave_core/diagnostics.py
         - pave_core/labels.py
         - pave_core/values.py
         - pave_core/train
@@ -319,6 +324,7 @@ stages:
         - data/r0/features
         - stages/relabel.py
         - stages/common.py
+        - pave_core/diagnostics.py
         - pave_core/labels.py
         - pave_core/values.py
         - pave_core/pool.py
@@ -333,6 +339,9 @@ stages:
         - relabel
       outs:
         - data/r${key}/labels
+      metrics:
+        - data/r${key}/diagnostics.json:
+            cache: false
 
   actor:
     foreach: ${round_ids}
@@ -391,6 +400,8 @@ stages:
       outs:
         - data/r${key}/eval
         - data/r${key}/media
+        - data/r${key}/outcomes.json:
+            cache: false
       metrics:
         - data/r${key}/metrics.json:
             cache: false
@@ -430,6 +441,41 @@ stages:
         - data/r${key}/robustness.json:
             cache: false
 
+  # Table 8: the round's actor under positive, negative and null on the same evaluation states.
+  conditions:
+    foreach: ${round_ids}
+    do:
+      cmd: pave-stage conditions --round ${key}
+      deps:
+        - data/r${key}/actor
+        - data/r${key}/eval
+        - stages/conditions.py
+        - stages/evaluate.py
+        - stages/collect.py
+        - stages/common.py
+        - pave_core/stats.py
+        - pave_core/evaluation.py
+        - pave_core/media.py
+        - pave_core/policy.py
+        - pave_core/normalizer.py
+        - pave_core/collect.py
+        - pave_core/models
+        - pave_core/sim
+        - pave_core/artifacts.py
+        - pave_core/config.py
+        - pave_core/episodes
+      params:
+        - sim
+        - evaluate
+        - conditions
+      outs:
+        - data/r${key}/conditions
+        - data/r${key}/condition_outcomes.json:
+            cache: false
+      metrics:
+        - data/r${key}/conditions.json:
+            cache: false
+
   # The report of the last round: its deps are the last round's outputs only, so lowering
   # `rounds` reruns the report and nothing else (earlier rounds are read through the layout).
   report:
@@ -444,15 +490,19 @@ stages:
       - data/r${rounds}/metrics.json
       - data/r${rounds}/robustness.json
       - data/r${rounds}/success.json
+      - data/r${rounds}/diagnostics.json
+      - data/r${rounds}/conditions.json
       - data/blind/eval
       - data/blind/metrics.json
       - stages/report.py
+      - stages/conditions.py
       - stages/robustness.py
       - stages/evaluate.py
       - stages/actor.py
       - stages/collect.py
       - stages/common.py
       - pave_core/report.py
+      - pave_core/stats.py
       - pave_core/efficiency.py
       - pave_core/evaluation.py
       - pave_core/media.py

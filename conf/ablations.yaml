@@ -24,6 +24,18 @@ core:
     rows:
       base: "blind control: proprio only, same budget"
       last: "blind control + ACP"
+# The controls a claim of value-guided improvement stands next to (Table 8 and the baselines a
+# user would try first), through the same stages: only the labels differ.
+controls:
+  - name: unlabelled-bc
+    set: [relabel.mode=unlabelled, "evaluate.condition='null'"]
+    rows: {last: "unlabelled multi-round BC, test null (Table 8)"}
+  - name: success-filtered-bc
+    set: [relabel.mode=success_filtered, "evaluate.condition='null'"]
+    rows: {last: "success-filtered BC: demos + successful rollouts, test null"}
+  - name: oracle-labels
+    set: [relabel.mode=oracle]
+    rows: {last: "oracle labels: chunks of successful episodes positive (the ceiling of a critic)"}
 extended:
   - name: fm-mh
     set: [actor.lambda_local=0]
@@ -55,6 +67,14 @@ extended:
   - name: test-negative
     set: [evaluate.condition=negative]
     rows: {last: "ACP training, test negative (Table 8)"}
-  - name: unlabelled-bc
-    set: [relabel.unlabelled=true, "evaluate.condition='null'"]
-    rows: {last: "unlabelled multi-round BC, test null (Table 8)"}
+  - name: execute-8
+    set: [collect_rollouts.execute_steps=8, evaluate.execute_steps=8]
+    rows:
+      base: "execution horizon 8 (Table 1: 20), base"
+      last: "execution horizon 8 (Table 1: 20)"
+  - name: cross-fit-labels
+    set: [critic.scoring=cross_fit]
+    rows: {last: "labels from cross-fitted critic values (the paper: in-sample)"}
+  - name: corrections
+    set: [collect_rollouts.correct_after=40]
+    rows: {last: "simulated corrections: the expert finishes rollouts stalled for 40 steps"}

@@ -29,6 +29,7 @@ from pave_core.sim.env import make_env
 from pave_core.sim.experts import make_expert
 
 EPISODES_DIR = "episodes"
+CORRECTION_POLICY_VERSION = "expert"  # the scripted expert that corrects stalled rollouts
 
 
 @dataclass(frozen=True)
@@ -67,10 +68,11 @@ class ControllerSpec(Protocol):
 
 
 class _ExpertController:
-    action_source = "expert"
+    """A scripted expert: the demonstrations' controller, or (``action_source`` "correction") the
+    one that takes a stalled rollout over."""
 
-    def __init__(self, task: str, policy_version: str) -> None:
-        self.expert, self.policy_version = make_expert(task), policy_version
+    def __init__(self, task: str, policy_version: str, action_source: str = "expert") -> None:
+        self.expert, self.policy_version, self.action_source = make_expert(task), policy_version, action_source
 
     def reset(self, observation, episode_seed: int, instruction: str) -> None:
         self.expert.reset(observation)  # scripted experts are deterministic
@@ -118,33 +120,57 @@ class CollectSettings:
     # held-out evaluation. The actions are the same either way, at 2.1-2.7x fewer seconds per
     # episode here (benchmarks/bench_collect.py --policy).
     all_frames: bool = True
+    # Simulated corrections: after this many steps without task progress (env.progress() rising
+    # by correct_min_progress over its best), the scripted expert takes over (0 = never).
+    correct_after: int = 0
+    correct_min_progress: float = 0.02
+
+
+class StallWatch:
+    """Counts steps since task progress last rose by ``min_gain`` over its best so far."""
+
+    def __init__(self, steps: int, min_gain: float, progress: float) -> None:
+        self.steps, self.min_gain, self.best, self.since = steps, min_gain, progress, 0
+
+    def stalled(self, progress: float) -> bool:
+        if progress >= self.best + self.min_gain:
+            self.best, self.since = progress, 0
+        else:
+            self.since += 1
+        return self.since >= self.steps
 
 
 def _finite(*arrays: np.ndarray) -> bool:
     return all(np.all(np.isfinite(np.asarray(a, dtype=np.float64))) for a in arrays)
 
 
-def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectSettings, path: Path) -> EpisodeMeta:
+def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectSettings, path: Path,
+                corrector: Controller | None = None) -> EpisodeMeta:
     """Roll one episode out and write it. An environment error or a non-finite action or
-    observation ends it as ``censored`` at the last good observation (kept, never trained on)."""
+    observation ends it as ``censored`` at the last good observation (kept, never trained on).
+    With ``corrector`` and settings.correct_after, a rollout that stalls is finished by it."""
     writer = EpisodeWriter(path)
     outcome, steps = "failure", 0
+    acting = controller
     try:
         try:
             observation = env.reset(job.init_state_id)
             controller.reset(observation, job.init_state_id, env.instruction)
+            watch = (StallWatch(settings.correct_after, settings.correct_min_progress, env.progress())
+                     if corrector is not None and settings.correct_after else None)
         except Exception:
             writer.abort()
             raise
         writer.add_observation(observation)
         for _ in range(settings.horizons[job.task]):
             try:
-                action = np.asarray(controller.act(observation), dtype=np.float32)
+                action = np.asarray(acting.act(observation), dtype=np.float32)
                 if action.shape != (7,) or not _finite(action):
                     outcome = "censored"
                     break
                 result = env.step(np.clip(action, -1.0, 1.0),
-                                  render=settings.all_frames or controller.reads_images_next())
+                                  render=settings.all_frames or acting.reads_images_next())
+                stalled = watch is not None and acting is controller and watch.stalled(env.progress())
             except Exception:  # a simulator instability is data about the run, not a crash
                 outcome = "censored"
                 break
@@ -153,13 +179,16 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
                 outcome = "censored"
                 break
             writer.add_step(np.clip(action, -1.0, 1.0), result.reward, result.success,
-                            controller.action_source, controller.policy_version)
+                            acting.action_source, acting.policy_version)
             writer.add_observation(obs)
             observation = obs
             steps += 1
             if result.success:
                 outcome = "success"
                 break
+            if stalled:  # the expert finishes from here: a new provenance segment
+                acting = corrector
+                acting.reset(observation, job.init_state_id, env.instruction)
         meta = EpisodeMeta(
             episode_id=job.episode_id, task=job.task, instruction=env.instruction,
             init_state_id=job.init_state_id, split=job.split, round=job.round,
@@ -181,6 +210,7 @@ class _Worker:
         self.task: str | None = None
         self.env = None
         self.controller: Controller | None = None
+        self.corrector: Controller | None = None
 
     def __call__(self, job: EpisodeJob) -> EpisodeMeta:
         if job.task != self.task:
@@ -188,9 +218,11 @@ class _Worker:
                 self.env.close()
             self.env = self.settings.env.build(job.task)
             self.controller = self.spec.build(job.task)
+            if self.settings.correct_after:
+                self.corrector = _ExpertController(job.task, CORRECTION_POLICY_VERSION, "correction")
             self.task = job.task
         path = self.staging / EPISODES_DIR / f"{job.episode_id}.mcap"
-        return run_episode(self.env, self.controller, job, self.settings, path)
+        return run_episode(self.env, self.controller, job, self.settings, path, self.corrector)
 
     def close(self) -> None:
         if self.env is not None:
@@ -251,8 +283,10 @@ def collect(
     staging: Path,
     workers: int,
     on_episode: Callable[[EpisodeMeta], None] | None = None,
+    desc: str = "collect",
 ) -> list[EpisodeMeta]:
-    """Collect every job not already finished in ``staging``; returns the metas of all jobs."""
+    """Collect every job not already finished in ``staging``; returns the metas of all jobs. The
+    progress bar (``desc``) counts episodes and shows successes, simulator steps/s and its ETA."""
     jobs = sorted(jobs, key=lambda j: (j.task, j.init_state_id))  # a worker stays on one task
     done: dict[str, EpisodeMeta] = {}
     for job in jobs:
@@ -261,7 +295,7 @@ def collect(
         if meta is not None:
             done[job.episode_id] = meta
     todo = [job for job in jobs if job.episode_id not in done]
-    bar = tqdm(total=len(jobs), initial=len(done), desc="collect", unit="ep", dynamic_ncols=True)
+    bar = tqdm(total=len(jobs), initial=len(done), desc=desc, unit="ep", dynamic_ncols=True)
     successes = sum(m.outcome == "success" for m in done.values())
     steps, start = 0, time.perf_counter()
 
@@ -304,10 +338,11 @@ def collect_to_artifact(
     round: int,
     inputs: Sequence[Artifact] = (),
     on_episode: Callable[[EpisodeMeta], None] | None = None,
+    desc: str = "collect",
 ) -> Path:
     """Collect ``jobs`` (resuming from staging) and publish ``dest`` = episodes/ + manifest.parquet."""
     staging = staging_dir(dest, settings.config_hash, inputs)
-    metas = collect(jobs, spec, settings, staging, workers, on_episode)
+    metas = collect(jobs, spec, settings, staging, workers, on_episode, desc)
     rows = []
     with ArtifactWriter(dest, kind="collection", stage=stage, round=round,
                         config_hash=settings.config_hash, inputs=inputs,

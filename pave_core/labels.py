@@ -6,6 +6,13 @@ undiscounted return; y_t = G_t / (2 M_task); rbar_t = r_t / (2 M_task); with N =
 Ghat_t = sum_{j < min(N, L-t)} rbar_{t+j} + [t+N < L] V(s_{t+N}) and A_t = Ghat_t - V(s_t).
 A chunk at t is eligible when all H actions lie inside the episode (t + H <= L) in one provenance
 segment; censored episodes are never eligible (and are never encoded, so they have no rows).
+
+``value``/``advantage`` are the ones critic.scoring picks; ``advantage_in_sample`` and
+``advantage_cross_fit`` are both kept for the label diagnostics (pave_core/diagnostics.py).
+
+Labels: ``positive``, ``negative`` or ``null`` train the chunk's actions under that condition; a
+missing label (None) trains no action (an ineligible chunk, or one a control filters out), while
+its anchor still trains the predictive losses wherever its pairs are valid.
 """
 
 from __future__ import annotations
@@ -14,17 +21,20 @@ import numpy as np
 import pyarrow as pa
 
 from pave_core.targets import valid_chunk_mask
-from pave_core.values import (NoEligibleChunksError, episode_rewards, label_chunks, normalized_return,
+from pave_core.values import (ALWAYS_POSITIVE_SOURCES, CRITIC_RANKED_SOURCE, NEGATIVE, POSITIVE,
+                              NoEligibleChunksError, episode_rewards, label_chunks, normalized_return,
                               nstep_advantages, returns_to_go)
 
 ADVANTAGES_FILE = "advantages.parquet"
 LABELS_FILE = "labels.parquet"
+DIAGNOSTICS_FILE = "diagnostics.json"  # per-task label diagnostics (pave_core/diagnostics.py)
 ADVANTAGES_SCHEMA = pa.schema([
     ("episode_id", pa.string()), ("task", pa.string()), ("t", pa.int32()), ("length", pa.int32()),
-    ("outcome", pa.string()), ("task_horizon", pa.int32()), ("reward", pa.float64()),
-    ("return", pa.float64()), ("target", pa.float64()), ("value", pa.float64()),
+    ("outcome", pa.string()), ("action_source", pa.string()), ("task_horizon", pa.int32()),
+    ("reward", pa.float64()), ("return", pa.float64()), ("target", pa.float64()), ("value", pa.float64()),
     ("value_next", pa.float64()), ("bootstrap", pa.bool_()), ("nstep_return", pa.float64()),
-    ("advantage", pa.float64()), ("eligible", pa.bool_()),
+    ("advantage", pa.float64()), ("eligible", pa.bool_()), ("value_in_sample", pa.float64()),
+    ("value_cross_fit", pa.float64()), ("advantage_in_sample", pa.float64()), ("advantage_cross_fit", pa.float64()),
 ])
 LABELS_SCHEMA = pa.schema([
     ("episode_id", pa.string()), ("task", pa.string()), ("t", pa.int32()), ("advantage", pa.float64()),
@@ -45,14 +55,19 @@ def _episode_slices(episode_ids: list[str]) -> list[tuple[int, int]]:
     return list(zip(bounds, bounds[1:] + [len(episode_ids)]))
 
 
-def advantage_table(frames: pa.Table, values: np.ndarray, task_horizon: dict[str, int], n_step: int,
-                    chunk: int) -> pa.Table:
-    """One row per pooled anchor with returns, critic values, N-step returns and advantages."""
-    if not np.all(np.isfinite(values)):
-        bad = frames["episode_id"][int(np.flatnonzero(~np.isfinite(values))[0])]
-        raise NonFiniteValueError(f"critic value is not finite for episode {bad}")
+def advantage_table(frames: pa.Table, values: dict[str, np.ndarray], task_horizon: dict[str, int], n_step: int,
+                    chunk: int, scoring: str = "in_sample") -> pa.Table:
+    """One row per pooled anchor with returns, critic values, N-step returns and advantages.
+
+    ``values`` holds V(s_t) of every anchor scored ``"in_sample"`` and ``"cross_fit"``;
+    ``scoring`` names the one the ``value``, ``nstep_return`` and ``advantage`` columns use."""
+    for name, scored in values.items():
+        if not np.all(np.isfinite(scored)):
+            bad = frames["episode_id"][int(np.flatnonzero(~np.isfinite(scored))[0])]
+            raise NonFiniteValueError(f"critic value ({name}) is not finite for episode {bad}")
     ids = frames["episode_id"].to_pylist()
     all_t, all_segments = frames["t"].to_numpy(), frames["segment"].to_numpy()
+    sources = frames["action_source"].to_pylist()
     columns: dict[str, list] = {name: [] for name in ADVANTAGES_SCHEMA.names}
     for start, stop in _episode_slices(ids):
         row = frames.slice(start, 1).to_pylist()[0]
@@ -61,7 +76,9 @@ def advantage_table(frames: pa.Table, values: np.ndarray, task_horizon: dict[str
             raise ValueError(f"episode {row['episode_id']}: frames are not its anchors 0..{length - 1}")
         rewards = episode_rewards(length, row["outcome"] == "success", horizon)
         returns = returns_to_go(rewards)
-        nstep = nstep_advantages(rewards, values[start:stop], horizon, n_step)
+        nstep = {name: nstep_advantages(rewards, scored[start:stop], horizon, n_step)
+                 for name, scored in values.items()}
+        chosen = nstep[scoring]
         segments = all_segments[start:stop]
         eligible = valid_chunk_mask(segments, chunk, censored=row["outcome"] == "censored")
         columns["episode_id"] += [row["episode_id"]] * length
@@ -69,52 +86,85 @@ def advantage_table(frames: pa.Table, values: np.ndarray, task_horizon: dict[str
         columns["t"] += list(range(length))
         columns["length"] += [length] * length
         columns["outcome"] += [row["outcome"]] * length
+        columns["action_source"] += sources[start:stop]
         columns["task_horizon"] += [horizon] * length
         columns["reward"] += rewards.tolist()
         columns["return"] += returns.tolist()
         columns["target"] += normalized_return(returns, horizon).tolist()
-        columns["value"] += nstep["value"].tolist()
-        columns["value_next"] += [None if np.isnan(v) else float(v) for v in nstep["value_next"]]
-        columns["bootstrap"] += nstep["bootstrap"].tolist()
-        columns["nstep_return"] += nstep["nstep_return"].tolist()
-        columns["advantage"] += nstep["advantage"].tolist()
+        columns["value"] += chosen["value"].tolist()
+        columns["value_next"] += [None if np.isnan(v) else float(v) for v in chosen["value_next"]]
+        columns["bootstrap"] += chosen["bootstrap"].tolist()
+        columns["nstep_return"] += chosen["nstep_return"].tolist()
+        columns["advantage"] += chosen["advantage"].tolist()
         columns["eligible"] += eligible.tolist()
+        for name in ("in_sample", "cross_fit"):
+            columns[f"value_{name}"] += nstep[name]["value"].tolist()
+            columns[f"advantage_{name}"] += nstep[name]["advantage"].tolist()
     return pa.table(columns, schema=ADVANTAGES_SCHEMA)
 
 
-def label_table(advantages: pa.Table, action_source: list[str], top_fraction: float,
-                demo_rows: pa.Table | None = None, unlabelled: bool = False) -> tuple[pa.Table, list[str]]:
-    """Labels of the pool's chunks (top ``top_fraction`` of eligible chunks per task positive, the
-    rest negative, ineligible null = not trained on), then the expert demonstrations (all positive).
+def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table | None = None,
+                mode: str = "critic", rank_without_variance: bool = False) -> tuple[pa.Table, list[str]]:
+    """Labels of the pool's chunks, then of the expert demonstrations (see the module docstring for
+    what each label trains). ``mode``:
 
-    ``unlabelled`` is the paper's unlabelled multi-round BC control (Table 8): the same chunks
-    train, but every one of them, demonstrations included, under the ``"null"`` condition.
-
-    A task without any eligible chunk is not an error of the whole round: its rows get null labels
-    and a warning is returned, for the caller to record in the artifact."""
+    - ``critic`` (the paper): per task, the top ``top_fraction`` of eligible policy chunks by
+      advantage positive, the rest negative; corrections and demonstrations positive. A task whose
+      pooled episodes all had one outcome has nothing to rank: its policy chunks get ``null`` and a
+      warning, unless ``rank_without_variance``. A task without an eligible chunk: null, warning.
+    - ``unlabelled`` (Table 8's unlabelled multi-round BC): the same chunks, every one ``null``.
+    - ``success_filtered`` (BC on demos and successful rollouts): eligible chunks of successful
+      episodes and corrections ``null``, of failed episodes untrained (None); demos ``null``.
+    - ``oracle`` (the ceiling of any critic): eligible policy chunks of successful episodes
+      positive, of failed ones negative; corrections and demonstrations positive.
+    """
     tasks = np.asarray(advantages["task"].to_pylist())
     advantage = advantages["advantage"].to_numpy()
     eligible = advantages["eligible"].to_numpy(zero_copy_only=False)
-    source = np.asarray(action_source)
+    source = np.asarray(advantages["action_source"].to_pylist())
+    success = np.asarray(advantages["outcome"].to_pylist()) == "success"
+    episode = np.asarray(advantages["episode_id"].to_pylist())
     labels = np.full(len(tasks), None, dtype=object)
     warnings = []
-    for task in sorted(set(tasks)):
-        rows = tasks == task
-        try:
-            labels[rows] = label_chunks(tasks[rows], advantage[rows], eligible[rows], source[rows], top_fraction)
-        except NoEligibleChunksError as err:
-            warnings.append(f"{err}: its {int(rows.sum())} pooled steps are left unlabelled (null)")
-    if unlabelled:
-        labels[labels != None] = "null"  # noqa: E711  (elementwise on an object array)
+    policy = eligible & (source == CRITIC_RANKED_SOURCE)
+    corrections = np.isin(source, ALWAYS_POSITIVE_SOURCES)
+    if mode == "critic":
+        for task in sorted(set(tasks)):
+            rows = tasks == task
+            outcomes = {bool(s) for s in success[rows & (source == CRITIC_RANKED_SOURCE)]}
+            if len(outcomes) == 1 and not rank_without_variance:
+                n = len(set(episode[rows]))
+                warnings.append(f"task {task!r}: every one of its {n} pooled episodes "
+                                f"{'succeeded' if outcomes == {True} else 'failed'}, so its chunks have nothing "
+                                "to rank (critic targets depend on t alone): trained under null "
+                                "(relabel.label_without_outcome_variance=true ranks them anyway)")
+                labels[rows & policy] = "null"
+                labels[rows & corrections] = POSITIVE
+                continue
+            try:
+                labels[rows] = label_chunks(tasks[rows], advantage[rows], eligible[rows], source[rows], top_fraction)
+            except NoEligibleChunksError as err:
+                warnings.append(f"{err}: its {int(rows.sum())} pooled steps are left unlabelled (null)")
+                labels[rows & corrections] = POSITIVE
+    elif mode == "unlabelled":
+        labels[policy | corrections] = "null"
+    elif mode == "success_filtered":
+        labels[(policy & success) | corrections] = "null"
+    elif mode == "oracle":
+        labels[policy] = np.where(success[policy], POSITIVE, NEGATIVE)
+        labels[corrections] = POSITIVE
+    else:
+        raise ValueError(f"unknown relabel mode {mode!r}")
     table = pa.table({
         "episode_id": advantages["episode_id"], "task": advantages["task"], "t": advantages["t"],
         "advantage": advantages["advantage"], "label": pa.array(labels.tolist(), pa.string()),
-        "source": pa.array([_LABEL_SOURCE[s] for s in action_source], pa.string())}, schema=LABELS_SCHEMA)
+        "source": pa.array([_LABEL_SOURCE[s] for s in source], pa.string())}, schema=LABELS_SCHEMA)
     if demo_rows is not None and demo_rows.num_rows:
+        demo_label = "null" if mode in ("unlabelled", "success_filtered") else POSITIVE
         experts = pa.table({
             "episode_id": demo_rows["episode_id"], "task": demo_rows["task"], "t": demo_rows["t"],
             "advantage": pa.nulls(demo_rows.num_rows, pa.float64()),
-            "label": pa.array(["null" if unlabelled else "positive"] * demo_rows.num_rows, pa.string()),
+            "label": pa.array([demo_label] * demo_rows.num_rows, pa.string()),
             "source": pa.array(["expert"] * demo_rows.num_rows, pa.string())}, schema=LABELS_SCHEMA)
         table = pa.concat_tables([table, experts])
     return table, warnings

@@ -3,9 +3,10 @@ training artifacts, each number next to the hash of the artifact it was read fro
 
 ``RoundResults`` holds what one round produced (loaded by the caller); ``render_report`` and
 ``write_plots`` turn the rounds and the blind control's metrics into ``report.md`` plus plots.
-Sections follow the paper's tables: success per round (Table 7 shape) with a binomial standard
-error and the blind control's row, per perturbation dimension (Table 3 shape), critic calibration,
-label statistics, loss curves and online efficiency (Table 5).
+Sections follow the paper's tables: success per round (Table 7 shape) with Wilson intervals and
+the blind control's row, per perturbation dimension (Table 3 shape), test-condition sensitivity
+(Table 8 shape), label diagnostics, critic calibration, label statistics, loss curves and online
+efficiency (Table 5).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import polars as pl
+
+from pave_core.stats import wilson_interval
 
 PLOTS = ("success_per_round.png", "robustness.png", "calibration.png", "losses.png")
 
@@ -28,6 +31,8 @@ class RoundResults:
     hashes: dict[str, str]  # artifact kind -> hash (eval, actor, robustness collections, critic, labels)
     calibration: list[dict] | None = None  # the round's critic calibration bins (rounds >= 1)
     labels: pl.DataFrame | None = None  # labels.parquet (rounds >= 1)
+    diagnostics: dict | None = None  # data/r<R>/diagnostics.json (rounds >= 1)
+    conditions: dict | None = None  # data/r<R>/conditions.json (rounds >= 1)
     media: list[str] = field(default_factory=list)  # GIF paths relative to the report
 
 
@@ -39,9 +44,9 @@ def _pct(rate: float | None) -> str:
     return "—" if rate is None else f"{100 * rate:.1f}"
 
 
-def binomial_stderr(rate: float, episodes: int) -> float:
-    """Standard error of a success rate over ``episodes`` independent episodes."""
-    return math.sqrt(rate * (1 - rate) / episodes) if episodes else float("nan")
+def _wilson(rate: float, episodes: int) -> str:
+    low, high = wilson_interval(round(rate * episodes), episodes)
+    return f"{_pct(rate)} [{100 * low:.0f}, {100 * high:.0f}]"
 
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
@@ -53,11 +58,10 @@ def success_table(rounds: list[RoundResults], tasks: list[str], blind: dict) -> 
     """One row per round, then the blind control's (``blind``: its metrics.json)."""
     rows = []
     for label, m in [(str(r.round), r.metrics) for r in rounds] + [("blind control", blind)]:
-        cells = [f"{_pct(m['success_rate'][t])} ± {_pct(binomial_stderr(m['success_rate'][t], m['episodes'][t]))}"
-                 for t in tasks]
+        cells = [_wilson(m["success_rate"][t], m["episodes"][t]) for t in tasks]
         rows.append([label, *cells, _pct(m["mean_success_rate"]), str(sum(m["episodes"].values())),
                      _short(m["artifact"])])
-    return _table(["round", *[f"{t} % ± s.e." for t in tasks], "mean %", "episodes", "eval artifact"], rows)
+    return _table(["round", *[f"{t} % [95% CI]" for t in tasks], "mean %", "episodes", "eval artifact"], rows)
 
 
 def robustness_table(rounds: list[RoundResults]) -> str:
@@ -95,20 +99,59 @@ def label_table(rounds: list[RoundResults]) -> str:
     for r in rounds:
         if r.labels is None:
             continue
-        labels = r.labels.with_columns(pl.col("label").fill_null("null"))  # null = ineligible, unlabelled
+        labels = r.labels.with_columns(pl.col("label").fill_null("untrained"))  # None: no action training
         counts = labels.group_by(["task", "source", "label"]).len().sort(["task", "source", "label"])
         for task in counts["task"].unique().sort().to_list():
             of = counts.filter(pl.col("task") == task)
             get = lambda source, label: int(of.filter((pl.col("source") == source)  # noqa: E731
                                                       & (pl.col("label") == label))["len"].sum())
             critic = labels.filter((pl.col("task") == task) & (pl.col("source") == "critic"))
-            scored = critic.filter(pl.col("label") != "null")
+            scored = critic.filter(pl.col("label").is_in(["positive", "negative"]))
             mean_adv = scored["advantage"].mean()
             rows.append([str(r.round), task, str(get("critic", "positive")), str(get("critic", "negative")),
-                         str(get("critic", "null")), str(get("expert", "positive")),
+                         str(get("critic", "null")), str(get("critic", "untrained")),
+                         str(get("correction", "positive")), str(get("expert", "positive") + get("expert", "null")),
                          "—" if mean_adv is None else f"{mean_adv:.4f}", _short(r.hashes["labels"])])
-    return _table(["round", "task", "critic +", "critic −", "null (ineligible)", "expert +",
-                   "mean advantage (labelled)", "labels artifact"], rows)
+    return _table(["round", "task", "rollout +", "rollout −", "rollout null", "rollout untrained",
+                   "correction +", "expert", "mean advantage (ranked)", "labels artifact"], rows)
+
+
+def _auc(value: float | None) -> str:
+    return "—" if value is None else f"{value:.2f}"
+
+
+def diagnostics_table(rounds: list[RoundResults]) -> str:
+    """Per round and task: does the advantage order successful above failed episodes?"""
+    rows = []
+    for r in rounds:
+        if r.diagnostics is None:
+            continue
+        for task, d in sorted(r.diagnostics["tasks"].items()):
+            by = d.get("labels_by_outcome", {})
+            share = lambda outcome: (f"{by[outcome]['positive']}/{sum(by[outcome].values())}"  # noqa: E731
+                                     if by.get(outcome) and sum(by[outcome].values()) else "—")
+            rows.append([str(r.round), task, f"{d['successes']}/{d['episodes']}",
+                         "—" if d["outcome_variance"] is None else f"{d['outcome_variance']:.3f}",
+                         _auc(d["auc_advantage_in_sample"]), _auc(d["auc_advantage_cross_fit"]),
+                         _auc(d["auc_value_s0_cross_fit"]), _auc(d.get("auc_positive_label")),
+                         share("success"), share("failure")])
+    return _table(["round", "task", "successful episodes", "outcome variance", "AUC A (in-sample)",
+                   "AUC A (cross-fit)", "AUC V(s0) (cross-fit)", "AUC positive label", "positives / chunks of successes",
+                   "positives / chunks of failures"], rows)
+
+
+def conditions_table(rounds: list[RoundResults]) -> str:
+    rows = []
+    for r in rounds:
+        if r.conditions is None:
+            continue
+        c = r.conditions
+        rows.append([str(r.round), *(_pct(c["conditions"][k]["mean_success_rate"]) for k in ("positive", "null", "negative")),
+                     *(f"{c[k]['points']:+.1f} ± {c[k]['se_points']:.1f}" for k in ("positive_minus_null",
+                                                                                  "positive_minus_negative")),
+                     str(c["episodes_per_task"])])
+    return _table(["round", "positive %", "null %", "negative %", "positive − null (points ± s.e.)",
+                   "positive − negative (points ± s.e.)", "states per task"], rows)
 
 
 def loss_table(rounds: list[RoundResults]) -> str:
@@ -190,12 +233,12 @@ def render_report(rounds: list[RoundResults], tasks: list[str], efficiency: dict
 Tasks: {", ".join(tasks)}. Rounds: {last.round}. Every number below is read from the artifact whose
 hash stands next to it (`pave-stage show data/...` prints its lineage). Params config: {pipeline['params']}.
 
-## Held-out success per round (Table 7 shape)
+## Success per round on {pipeline['split']} (Table 7 shape)
 
-Positive condition unless `evaluate.condition` says otherwise ({pipeline['condition']} here); ± is the
-binomial standard error over the episodes of that task. The blind control is the base actor's model,
-data and budget with its visual tokens zeroed (proprioception only), on the same held-out episodes:
-read the rounds against it.
+Condition {pipeline['condition']} (`evaluate.condition`), {pipeline['execute_steps']} actions executed per chunk;
+brackets hold the 95% Wilson interval over the episodes of that task. The blind control is the base
+actor's model, data and budget with its visual tokens zeroed (proprioception only), on the same
+episodes: read the rounds against it.
 
 {success_table(rounds, tasks, blind)}
 
@@ -207,10 +250,27 @@ read the rounds against it.
 
 ![robustness]({PLOTS[1]})
 
+## Test-condition sensitivity (Table 8 shape)
+
+Each round's actor under every advantage condition on the same first states per task of the
+evaluation; differences are paired over those states, ± their standard error. An actor that reads
+its condition, trained on labels that mean something, gives positive > null > negative.
+
+{conditions_table(rounds)}
+
+## Label diagnostics
+
+Per task, over the pooled rollouts: how many episodes succeeded (with no variance there is nothing
+to rank, and the task is trained under null), and the ROC-AUC against episode success of the eligible
+chunks' advantage (in-sample: the critic scoring its own training pool; cross-fit: each episode scored by
+critics that never saw it), of V(s_0) and of the positive label. 0.5 is chance.
+
+{diagnostics_table(rounds)}
+
 ## Critic calibration
 
-Predicted V against the realised normalised return, weighted over bins (in-sample unless
-`critic.cross_fit_folds` >= 2).
+Cross-fitted V against the realised normalised return, weighted over bins (a constant predictor at
+the pool's mean also scores well here: read the AUCs above for what the values rank).
 
 {calibration_table(rounds)}
 

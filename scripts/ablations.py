@@ -1,24 +1,34 @@
-"""Queue the paper's ablations as DVC experiments and tabulate them (conf/ablations.yaml).
+"""Queue the paper's ablations and controls as DVC experiments, snapshot them, tabulate them
+(conf/ablations.yaml).
 
     python scripts/ablations.py queue --set core --seeds 0 1 2      # dvc exp run --queue ... per entry x seed
-    dvc queue start -j 1                                            # run them (or: dvc exp run --run-all)
-    python scripts/ablations.py tabulate --set core --out ablations.md
+    dvc queue start -j 2                                            # run them
+    python scripts/ablations.py tabulate --set core                 # from `dvc exp show --json`
+    python scripts/ablations.py snapshot --set core --out docs/data/core.json   # what a table is made from
+    python scripts/ablations.py tabulate --set core --from docs/data/core.json --write docs/results.md --block core
 
-`--profile lift` runs every experiment on a profile (conf/profile/NAME.yaml, e.g. Lift only, which
-two CPU cores can afford) and prefixes its name with the profile, so both tables can coexist.
+`--profile lift` runs every experiment on a profile (conf/profile/NAME.yaml) and prefixes its name.
 `--only NAME...` picks entries of the set; `--setting KEY=VALUE` adds one -S to every experiment
 (e.g. `--setting rounds=1 --target evaluate@1`: one evolution round, no robustness suite).
-A seed sets every trained part's seed (actor, critic, rollout noise); the held-out manifest is
-fixed. `--target evaluate_base` queues only the base-actor stages (the `base` rows). `--tag TAG`
-puts TAG in every name (`full-rounds3-s1`), so runs of one ablation under other settings coexist.
-The table shows which seeds were found, the mean ± sample standard deviation over them, and each
-seed's mean; `--rows rounds` gives one row per evaluated round (0 = base) instead of base and last.
+`--split dev` tunes: every experiment evaluates on the dev states (`-S evaluate.split=dev`) and is
+named `NAME-dev-sN`; held-out rows come only from experiments queued without it (Appendix A).
+A seed sets every trained part's seed (actor, critic, rollout noise); the frozen parts
+(model.init_seed), the demonstrations and the evaluation states are shared by all seeds.
+`--tag TAG` puts TAG in every name (`full-rounds3-s1`), so runs under other settings coexist.
+
+Tables: a row's mean is over seeds (± their sample standard deviation) with each seed's mean;
+per task, the success pooled over seeds with its 95% Wilson interval. `--against NAME` adds the
+paired difference to experiment NAME's row of the same round (`base`: the row's own base actor),
+over the same (seed, task, state) episodes, with its standard error clustered by seed. `--rows
+rounds` gives one row per evaluated round (0 = base), `conditions` the Table 8 rows (positive,
+null, negative on the same states), `diagnostics` the label diagnostics per round and task.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import subprocess
 import sys
@@ -27,7 +37,15 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from pave_core.stats import paired_difference, wilson_interval  # noqa: E402
+
+from docblocks import write_block  # noqa: E402  (scripts/ is on the path when run as a script)
+
 SEED_KEYS = ("actor.seed", "critic.seed", "collect_rollouts.seed")
+# files of an experiment's commit that paired statistics read (not `dvc exp show` metrics: one
+# value per episode would make one column per episode there)
+OUTCOME_FILES = ("outcomes.json", "condition_outcomes.json")
 
 
 def load_ablations(name: str, only: list[str] | None = None, path: Path = ROOT / "conf" / "ablations.yaml") -> list[dict]:
@@ -47,20 +65,27 @@ def experiment_name(ablation: dict, seed: int, profile: str | None = None, tag: 
     return f"{profile + '-' if profile else ''}{ablation['name']}-{tag + '-' if tag else ''}s{seed}"
 
 
-def queue_commands(ablations: list[dict], seeds: list[int], targets: list[str],
-                   profile: str | None = None, common: list[str] = (), tag: str | None = None) -> list[list[str]]:
+def split_tag(split: str, tag: str | None) -> str | None:
+    """Tuning runs on dev carry "dev" in their names, so no table mistakes them for held-out rows."""
+    return tag if split == "heldout" else "-".join(filter(None, ["dev", tag]))
+
+
+def queue_commands(ablations: list[dict], seeds: list[int], targets: list[str], profile: str | None = None,
+                   common: list[str] = (), tag: str | None = None, split: str = "heldout") -> list[list[str]]:
     commands = []
     for ablation in ablations:
         for seed in seeds:
             settings = [*([f"profile={profile}"] if profile else []), *common, *ablation["set"],
+                        *([f"evaluate.split={split}"] if split != "heldout" else []),
                         *(f"{key}={seed}" for key in SEED_KEYS)]
-            commands.append(["dvc", "exp", "run", "--queue", "-n", experiment_name(ablation, seed, profile, tag),
+            name = experiment_name(ablation, seed, profile, split_tag(split, tag))
+            commands.append(["dvc", "exp", "run", "--queue", "-n", name,
                              *(arg for s in settings for arg in ("-S", s)), *targets])
     return commands
 
 
 def experiments(exp_show: list[dict]) -> dict[str, dict]:
-    """name -> {"params": params.yaml values, "metrics": metrics file -> values} of every experiment."""
+    """name -> {"rev", "params": params.yaml values, "metrics": metrics file -> values} of every experiment."""
     found = {}
     for baseline in exp_show:
         for group in baseline.get("experiments") or []:
@@ -68,9 +93,25 @@ def experiments(exp_show: list[dict]) -> dict[str, dict]:
                 data = rev.get("data") or {}
                 if rev.get("name") and data:
                     found[rev["name"]] = {
-                        "params": data["params"]["params.yaml"]["data"],
+                        "rev": rev.get("rev"), "params": data["params"]["params.yaml"]["data"],
                         "metrics": {f: m["data"] for f, m in data.get("metrics", {}).items() if "data" in m}}
     return found
+
+
+def with_outcomes(runs: dict[str, dict], names: list[str]) -> dict[str, dict]:
+    """The named runs with every per-episode outcome file of their commits (read with git)."""
+    out = {}
+    for name in names:
+        run = runs[name]
+        outcomes = {}
+        for r in range(run["params"]["rounds"] + 1):
+            for file in OUTCOME_FILES:
+                path = f"data/r{r}/{file}"
+                shown = subprocess.run(["git", "show", f"{run['rev']}:{path}"], capture_output=True, text=True)
+                if shown.returncode == 0:
+                    outcomes[path] = json.loads(shown.stdout)
+        out[name] = {"params": run["params"], "metrics": run["metrics"], "outcomes": outcomes}
+    return out
 
 
 def _rows(ablation: dict, runs: list[dict], kinds: tuple[str, ...]):
@@ -90,68 +131,199 @@ def _rows(ablation: dict, runs: list[dict], kinds: tuple[str, ...]):
 
 def _mean_std(values: list[float]) -> str:
     mean = 100 * statistics.fmean(values)
-    std = 100 * statistics.stdev(values) if len(values) > 1 else float("nan")
-    return f"{mean:.1f} ± {std:.1f}" if len(values) > 1 else f"{mean:.1f}"
+    return f"{mean:.1f} ± {100 * statistics.stdev(values):.1f}" if len(values) > 1 else f"{mean:.1f}"
 
 
-def tabulate(ablations: list[dict], exp_show: list[dict], seeds: list[int], profile: str | None = None,
-             kinds: tuple[str, ...] = ("base", "last"), tag: str | None = None) -> str:
-    runs = experiments(exp_show)
-    tasks = sorted({t for run in runs.values() for m in run["metrics"].values() for t in m.get("success_rate", {})})
-    lines = ["| row | experiment | seeds | mean % | mean % per seed | " + " | ".join(f"{t} %" for t in tasks) + " |",
-             "|" + "---|" * (5 + len(tasks))]
+def _pooled_wilson(found: list[dict], task: str) -> str:
+    """Success on ``task`` pooled over seeds, with its 95% Wilson interval."""
+    if not all(task in m["success_rate"] for m in found):
+        return "—"
+    n = sum(m["episodes"][task] for m in found)
+    k = sum(round(m["success_rate"][task] * m["episodes"][task]) for m in found)
+    low, high = wilson_interval(k, n)
+    return f"{100 * k / n:.1f} [{100 * low:.0f}, {100 * high:.0f}]"
+
+
+def _keyed(outcomes: dict[str, dict[str, int]], seed: int) -> dict[tuple, int]:
+    return {(seed, task, state): success for task, states in outcomes.items() for state, success in states.items()}
+
+
+def _difference(pairs: list[tuple[int, dict, dict]]) -> str:
+    """'+d ± se (z SE)' in points over the (seed, outcomes a, outcomes b) pairs, clustered by seed."""
+    if not pairs:
+        return "—"
+    a = {k: v for seed, outcomes, _ in pairs for k, v in _keyed(outcomes, seed).items()}
+    b = {k: v for seed, _, outcomes in pairs for k, v in _keyed(outcomes, seed).items()}
+    d = paired_difference(a, b, {k: k[0] for k in a})
+    if d.clusters < 2:
+        return f"{100 * d.mean:+.1f} (1 seed)"
+    return f"{100 * d.mean:+.1f} ± {100 * d.se:.1f}" + (f" ({d.z:.1f} SE)" if math.isfinite(d.z) else "")
+
+
+def _header(tasks: list[str], against: str | None) -> list[str]:
+    columns = ["row", "experiment", "seeds", "mean % ± sd", "mean % per seed", *(f"{t} % [95% CI]" for t in tasks)]
+    if against:
+        columns.append(f"vs {against}: points ± s.e. (seed-clustered)")
+    return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+
+
+def tabulate(ablations: list[dict], runs: dict[str, dict], seeds: list[int], profile: str | None = None,
+             kinds: tuple[str, ...] = ("base", "last"), tag: str | None = None, against: str | None = None) -> str:
+    """Success rows of each ablation (``runs``: experiment name -> params, metrics and, for
+    ``against``, outcomes)."""
+    tasks = sorted({t for run in runs.values() for f, m in run["metrics"].items() if f.endswith("/metrics.json")
+                    for t in m.get("success_rate", {})})
+    lines = _header(tasks, against)
     for ablation in ablations:
         runs_by_seed = {s: run for s in seeds if (run := runs.get(experiment_name(ablation, s, profile, tag)))}
+        control = {s: run for s in seeds if against and against != "base"
+                   and (run := runs.get(experiment_name({"name": against}, s, profile, tag)))}
         for label, shown_as, evaluated_round in _rows(ablation, list(runs_by_seed.values()), kinds):
             by_seed = {s: (run, m) for s, run in runs_by_seed.items()
                        if (m := run["metrics"].get(f"data/r{evaluated_round(run['params'])}/metrics.json"))}
             if shown_as is None:  # "last" differs by experiment (-S rounds=N): show which rounds it was
                 rounds = sorted({evaluated_round(run["params"]) for run, _ in by_seed.values()})
                 shown_as = f"round{'s' if len(rounds) > 1 else ''} {', '.join(map(str, rounds))}" if rounds else "last"
+            cells = [f"{label}", f"{ablation['name']} ({shown_as})"]
             if not by_seed:
-                lines.append(f"| {label} | {ablation['name']} ({shown_as}) | — | — | — | " + " | ".join("—" for _ in tasks) + " |")
+                lines.append("| " + " | ".join(cells + ["—"] * (3 + len(tasks) + bool(against))) + " |")
                 continue
             found = [m for _, m in by_seed.values()]
-            cells = [_mean_std([m["success_rate"][t] for m in found]) if all(t in m["success_rate"] for m in found)
-                     else "—" for t in tasks]
-            per_seed = " / ".join(f"{100 * m['mean_success_rate']:.1f}" for m in found)
-            lines.append(f"| {label} | {ablation['name']} ({shown_as}) | {', '.join(map(str, by_seed))} | "
-                         f"{_mean_std([m['mean_success_rate'] for m in found])} | {per_seed} | " + " | ".join(cells) + " |")
+            cells += [", ".join(map(str, by_seed)), _mean_std([m["mean_success_rate"] for m in found]),
+                      " / ".join(f"{100 * m['mean_success_rate']:.1f}" for m in found),
+                      *(_pooled_wilson(found, t) for t in tasks)]
+            if against:
+                cells.append(_difference(_pairs(by_seed, control, evaluated_round, against)))
+            lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _pairs(by_seed: dict, control: dict, evaluated_round, against: str) -> list[tuple[int, dict, dict]]:
+    """Per seed, the row's episode outcomes and the control's at the same round (``base``: round 0
+    of the same experiment)."""
+    pairs = []
+    for seed, (run, _) in by_seed.items():
+        r = evaluated_round(run["params"])
+        mine = run["outcomes"].get(f"data/r{r}/outcomes.json")
+        other_run = run if against == "base" else control.get(seed)
+        other_round = 0 if against == "base" else (evaluated_round(other_run["params"]) if other_run else None)
+        theirs = other_run["outcomes"].get(f"data/r{other_round}/outcomes.json") if other_run else None
+        if mine is not None and theirs is not None:
+            pairs.append((seed, mine, theirs))
+    return pairs
+
+
+def tabulate_conditions(ablations: list[dict], runs: dict[str, dict], seeds: list[int], profile: str | None = None,
+                        tag: str | None = None) -> str:
+    """Table 8 rows: each evaluated round's actor under positive, null and negative on the same states,
+    means over seeds and the paired differences clustered by seed."""
+    lines = ["| experiment | round | seeds | positive % | null % | negative % | positive − null | positive − negative |",
+             "|---|---|---|---|---|---|---|---|"]
+    for ablation in ablations:
+        runs_by_seed = {s: run for s in seeds if (run := runs.get(experiment_name(ablation, s, profile, tag)))}
+        rounds = sorted({int(f.split("/")[1][1:]) for run in runs_by_seed.values() for f in run["metrics"]
+                         if f.endswith("/conditions.json")})
+        for r in rounds:
+            by_seed = {s: run for s, run in runs_by_seed.items() if f"data/r{r}/conditions.json" in run["metrics"]}
+            means = {c: _mean_std([run["metrics"][f"data/r{r}/conditions.json"]["conditions"][c]["mean_success_rate"]
+                                   for run in by_seed.values()]) for c in ("positive", "null", "negative")}
+            outcomes = {s: run["outcomes"].get(f"data/r{r}/condition_outcomes.json") for s, run in by_seed.items()}
+            contrast = lambda other: _difference([(s, o["positive"], o[other]) for s, o in outcomes.items() if o])  # noqa: E731
+            lines.append(f"| {ablation['name']} | {r} | {', '.join(map(str, by_seed))} | {means['positive']} | "
+                         f"{means['null']} | {means['negative']} | {contrast('null')} | {contrast('negative')} |")
+    return "\n".join(lines)
+
+
+def _mean_of(values: list[float | None]) -> str:
+    present = [v for v in values if v is not None]
+    return "—" if not present else (f"{statistics.fmean(present):.2f}" if len(present) == len(values)
+                                    else f"{statistics.fmean(present):.2f} ({len(present)} seeds)")
+
+
+def tabulate_diagnostics(ablations: list[dict], runs: dict[str, dict], seeds: list[int], profile: str | None = None,
+                         tag: str | None = None) -> str:
+    """Label diagnostics per round and task, means over seeds (data/r<R>/diagnostics.json)."""
+    lines = ["| experiment | round | task | seeds | successful pooled episodes | AUC A in-sample | AUC A cross-fit | "
+             "AUC V(s0) cross-fit | AUC positive label |", "|---|---|---|---|---|---|---|---|---|"]
+    for ablation in ablations:
+        runs_by_seed = {s: run for s in seeds if (run := runs.get(experiment_name(ablation, s, profile, tag)))}
+        files = sorted({f for run in runs_by_seed.values() for f in run["metrics"] if f.endswith("/diagnostics.json")})
+        for file in files:
+            found = {s: run["metrics"][file]["tasks"] for s, run in runs_by_seed.items() if file in run["metrics"]}
+            for task in sorted({t for tasks in found.values() for t in tasks}):
+                rows = [tasks[task] for tasks in found.values() if task in tasks]
+                episodes = " / ".join(f"{d['successes']}/{d['episodes']}" for d in rows)
+                lines.append(f"| {ablation['name']} | {file.split('/')[1][1:]} | {task} | {', '.join(map(str, found))} | "
+                             f"{episodes} | " + " | ".join(_mean_of([d.get(k) for d in rows]) for k in (
+                                 "auc_advantage_in_sample", "auc_advantage_cross_fit", "auc_value_s0_cross_fit",
+                                 "auc_positive_label")) + " |")
+    return "\n".join(lines)
+
+
+def _live_runs() -> dict[str, dict]:
+    shown = subprocess.run(["dvc", "exp", "show", "--json"], check=True, capture_output=True, text=True).stdout
+    runs = experiments(json.loads(shown))
+    return with_outcomes(runs, list(runs))
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    for name in ("queue", "tabulate"):
+    for name in ("queue", "snapshot", "tabulate"):
         p = sub.add_parser(name)
-        p.add_argument("--set", default="core", help="ablation set of conf/ablations.yaml (core, extended, all)")
+        p.add_argument("--set", default="core", help="ablation set of conf/ablations.yaml (core, controls, extended, all)")
         p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
         p.add_argument("--profile", help="conf/profile/NAME.yaml under every experiment (e.g. lift)")
         p.add_argument("--only", nargs="+", metavar="NAME", help="only these ablations of the set")
         p.add_argument("--tag", help="a word in every experiment name, for runs under other settings (e.g. rounds3)")
-    sub.choices["queue"].add_argument("--target", action="append", default=[],
-                                      help="only this dvc stage and its upstream, e.g. evaluate_base")
-    sub.choices["queue"].add_argument("--setting", action="append", default=[], metavar="KEY=VALUE",
-                                      help="one more -S for every experiment, e.g. rounds=1")
-    sub.choices["queue"].add_argument("--dry-run", action="store_true", help="print the commands only")
-    sub.choices["tabulate"].add_argument("--rows", choices=("base", "last", "rounds"), action="append",
-                                         help="only these rows (default: base and last; rounds: every round)")
-    sub.choices["tabulate"].add_argument("--out", type=Path, help="also write the Markdown table here")
+        p.add_argument("--split", choices=("heldout", "dev"), default="heldout",
+                       help="dev: tuning runs, evaluated on the dev states and named NAME-dev-sN")
+    queue, snapshot, table = (sub.choices[n] for n in ("queue", "snapshot", "tabulate"))
+    queue.add_argument("--target", action="append", default=[],
+                       help="only this dvc stage and its upstream, e.g. evaluate_base")
+    queue.add_argument("--setting", action="append", default=[], metavar="KEY=VALUE",
+                       help="one more -S for every experiment, e.g. rounds=1")
+    queue.add_argument("--dry-run", action="store_true", help="print the commands only")
+    snapshot.add_argument("--out", type=Path, required=True, help="JSON with the experiments' params, metrics, outcomes")
+    table.add_argument("--rows", choices=("base", "last", "rounds", "conditions", "diagnostics"), action="append",
+                       help="only these rows (default: base and last; rounds: every round)")
+    table.add_argument("--against", metavar="NAME", help="paired difference to this experiment's row (or base)")
+    table.add_argument("--from", dest="source", type=Path, help="a snapshot instead of `dvc exp show`")
+    table.add_argument("--write", type=Path, help="write the table into this file's generated block --block")
+    table.add_argument("--block", help="the block of --write to replace")
     args = parser.parse_args(argv)
     ablations = load_ablations(args.set, args.only)
+    tag = split_tag(args.split, args.tag)
     if args.command == "queue":
-        for command in queue_commands(ablations, args.seeds, args.target, args.profile, args.setting, args.tag):
+        for command in queue_commands(ablations, args.seeds, args.target, args.profile, args.setting, args.tag,
+                                      args.split):
             print(" ".join(command))
             if not args.dry_run:
                 subprocess.run(command, check=True)
         return 0
-    shown = subprocess.run(["dvc", "exp", "show", "--json"], check=True, capture_output=True, text=True).stdout
-    table = tabulate(ablations, json.loads(shown), args.seeds, args.profile, tuple(args.rows or ("base", "last")),
-                     args.tag)
-    print(table)
-    if args.out:
-        args.out.write_text(table + "\n")
+    if args.command == "snapshot":
+        shown = subprocess.run(["dvc", "exp", "show", "--json"], check=True, capture_output=True, text=True).stdout
+        runs = experiments(json.loads(shown))
+        names = [n for a in ablations for s in args.seeds if (n := experiment_name(a, s, args.profile, tag)) in runs]
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"experiments": with_outcomes(runs, names)}, indent=1, sort_keys=True) + "\n")
+        print(f"wrote {args.out}: {len(names)} experiments ({', '.join(names)})")
+        return 0
+    if bool(args.write) != bool(args.block):
+        parser.error("--write and --block go together")
+    runs = json.loads(args.source.read_text())["experiments"] if args.source else _live_runs()
+    kinds = tuple(args.rows or ("base", "last"))
+    if kinds == ("conditions",):
+        text = tabulate_conditions(ablations, runs, args.seeds, args.profile, tag)
+    elif kinds == ("diagnostics",):
+        text = tabulate_diagnostics(ablations, runs, args.seeds, args.profile, tag)
+    elif {"conditions", "diagnostics"} & set(kinds):
+        parser.error("--rows conditions and --rows diagnostics make tables of their own")
+    else:
+        text = tabulate(ablations, runs, args.seeds, args.profile, kinds, tag, args.against)
+    print(text)
+    if args.write:
+        write_block(args.write, args.block, ["python", "scripts/ablations.py", *(argv or sys.argv[1:])], text)
     return 0
 
 

@@ -1,16 +1,19 @@
 """advantages: chunk-aligned N-step advantages of every pooled step, scored by this round's critic
-(data/r<R>/advantages/advantages.parquet; conventions in pave_core/labels.py)."""
+(data/r<R>/advantages/advantages.parquet; conventions in pave_core/labels.py), and the per-task
+diagnostics of how well they order successful above failed episodes (diagnostics.json)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import polars as pl
 import pyarrow.parquet as pq
 
 from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
+from pave_core.diagnostics import advantage_diagnostics
 from pave_core.episodes.manifest import write_parquet
-from pave_core.labels import ADVANTAGES_FILE, advantage_table
+from pave_core.labels import ADVANTAGES_FILE, DIAGNOSTICS_FILE, advantage_table
 from pave_core.models.actor import CONFIG_FILE
 from pave_core.pool import pool_frames, pool_members
 from pave_core.train.critic import VALUES_FILE
@@ -36,9 +39,15 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     chunk = json.loads(open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
                        .file(CONFIG_FILE).read_text())["chunk_size"]
     horizon = {task: params.sim.task_horizon(task) for task in set(frames["task"].to_pylist())}
-    table = advantage_table(frames, values["value"].to_numpy(), horizon, params.advantages.n_step, chunk)
+    scored = {name: values[f"value_{name}"].to_numpy() for name in ("in_sample", "cross_fit")}
+    table = advantage_table(frames, scored, horizon, params.advantages.n_step, chunk, critic.meta["scoring"])
+    diagnostics = advantage_diagnostics(pl.from_arrow(table).filter(pl.col("action_source") == "policy"))
     with ArtifactWriter(dest, kind="advantages", stage="advantages", round=round, config_hash=chash,
                         inputs=[pool, critic]) as tmp:
         write_parquet(table, tmp / ADVANTAGES_FILE,
                       {**lineage_metadata(pool=pool, critic=critic), "pave.config_hash": chash})
+        (tmp / DIAGNOSTICS_FILE).write_text(json.dumps(diagnostics, indent=2, sort_keys=True) + "\n")
+    for task, d in diagnostics.items():
+        print(f"{task}: {d['successes']}/{d['episodes']} episodes succeeded; chunk-advantage AUC against success "
+              f"{d['auc_advantage_in_sample']} in-sample, {d['auc_advantage_cross_fit']} cross-fitted")
     return dest

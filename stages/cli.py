@@ -29,6 +29,7 @@ ROUND_STAGES = {
     "advantages": (None, "advantages", "N-step advantages of every pooled step (advantages.parquet)."),
     "relabel": (None, "relabel", "Positive/negative/null labels of the pool and the demos (labels.parquet)."),
     "robustness": ("robustness", "robustness", "The round's actor under each perturbation dimension; data/r<R>/robustness.json."),
+    "conditions": (None, "conditions", "The round's actor under positive, negative and null on the same states (Table 8)."),
 }
 
 
@@ -67,11 +68,16 @@ def actor(round: int = ROUND, params: Path = PARAMS, blind: bool = BLIND) -> Non
 def evaluate(round: int = ROUND, params: Path = PARAMS,
              manifest: Path = typer.Option(None, help="CSV/Parquet of (task, init_state_id) held-out states "
                                                       "to evaluate instead of the default manifest"),
-             blind: bool = BLIND) -> None:
-    """Roll the round's actor out on the held-out split; writes data/r<R>/metrics.json."""
+             blind: bool = BLIND,
+             split: str = typer.Option(None, help="dev or heldout: evaluate on this split instead of "
+                                                  "evaluate.split, beside the DVC outputs (eval-dev/, metrics-dev.json)")) -> None:
+    """Roll the round's actor out on evaluate.split; writes data/r<R>/metrics.json and outcomes.json."""
+    from pave_core.episodes.splits import SplitIsolationError
     from stages.evaluate import run
 
-    typer.echo(run(round, params, manifest=manifest, blind=blind))
+    if split not in (None, "dev", "heldout"):
+        raise SplitIsolationError(f"--split {split}: evaluation reads dev or heldout states only")
+    typer.echo(run(round, params, manifest=manifest, blind=blind, split=split))
 
 
 @app.command()

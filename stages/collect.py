@@ -5,18 +5,22 @@ from __future__ import annotations
 from pathlib import Path
 
 from pave_core.collect import CollectSettings, EnvSpec, EpisodeJob, ExpertSpec, SimEnvSpec, collect_to_artifact
-from pave_core.config import SimParams
+from pave_core.config import CollectRolloutsParams, SimParams
 from pave_core.episodes.splits import init_state_ids
 from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
 
 READS = ("sim", "collect_demo")
 
 
-def settings_for(sim: SimParams, config_hash: str, env: EnvSpec | None = None,
-                 all_frames: bool = True) -> CollectSettings:
-    """Collection settings of params.sim: the plain simulator unless ``env`` is given."""
+def settings_for(sim: SimParams, config_hash: str, env: EnvSpec | None = None, all_frames: bool = True,
+                 rollouts: CollectRolloutsParams | None = None) -> CollectSettings:
+    """Collection settings of params.sim: the plain simulator unless ``env`` is given; evolution
+    rollouts (``rollouts``) bring their simulated-correction settings."""
+    corrections = {} if rollouts is None else {"correct_after": rollouts.correct_after,
+                                                "correct_min_progress": rollouts.correct_min_progress}
     return CollectSettings(env=env or SimEnvSpec(sim.image_size), config_hash=config_hash,
-                           horizons={task: sim.task_horizon(task) for task in sim.tasks}, all_frames=all_frames)
+                           horizons={task: sim.task_horizon(task) for task in sim.tasks}, all_frames=all_frames,
+                           **corrections)
 
 
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:

@@ -1,6 +1,8 @@
 """actor (round r >= 1): re-initialised from the base actor every round and trained on the
 demonstrations plus the labelled pool D_<=r, sampled demo_share : 1 - demo_share (paper 3:1,
-eq. 19), each labelled condition dropped to null with probability label_dropout (data/r<r>/actor)."""
+eq. 19), each labelled condition dropped to null with probability label_dropout (data/r<r>/actor).
+A pooled anchor without a label (its chunk ineligible, or filtered out by a control) still trains
+the predictive losses on its valid pairs; only its actions are masked."""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from pave_core.features import load_features
 from pave_core.labels import LABELS_FILE
 from pave_core.normalizer import NORMALIZER_FILE, Normalizer
 from pave_core.pool import pool_members
-from pave_core.train.actor import TrainingPart
+from pave_core.train.actor import PREDICTIVE_ONLY, TrainingPart
 from stages.actor import actor_config, train_into
 from stages.common import DATA_ROOT, artifact_dir, existing_output, require_made_from, stage_params
 
@@ -35,13 +37,16 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     label_of = {(e, t): c for e, t, c in zip(labels["episode_id"].to_pylist(), labels["t"].to_pylist(),
                                              labels["label"].to_pylist())}
 
-    def condition(frame: dict) -> str | None:  # unlabelled (ineligible) chunks are not trained on
+    def demo_condition(frame: dict) -> str | None:
         return label_of.get((frame["episode_id"], frame["t"]))
+
+    def pool_condition(frame: dict) -> str:
+        return label_of.get((frame["episode_id"], frame["t"])) or PREDICTIVE_ONLY
 
     share = params.evolve.demo_share
     members = pool_members(pool)
-    parts = [TrainingPart(load_features(demos), condition, share, group="demo")]
-    parts += [TrainingPart(load_features(m), condition, 1 - share, group="pool") for m in members]
+    parts = [TrainingPart(load_features(demos), demo_condition, share, group="demo")]
+    parts += [TrainingPart(load_features(m), pool_condition, 1 - share, group="pool") for m in members]
     return train_into(dest, round, params, chash, actor_config(params, demos), parts,
                       [demos, base, labels_artifact, pool], Normalizer.load(base.file(NORMALIZER_FILE)),
                       init_from=base)

@@ -1,18 +1,22 @@
 """relabel: advantage text labels of the pool's chunks and of the expert demonstrations
-(data/r<R>/labels/labels.parquet, lineage also in the Parquet key-value metadata)."""
+(data/r<R>/labels/labels.parquet, lineage also in the Parquet key-value metadata), and the round's
+label diagnostics per task (data/r<R>/diagnostics.json for DVC: the advantages artifact's, plus
+labels by outcome and the positive label's AUC against success)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import polars as pl
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
+from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact, write_bytes_atomic
+from pave_core.diagnostics import label_diagnostics
 from pave_core.episodes.manifest import write_parquet
 from pave_core.features import FRAMES_FILE
-from pave_core.labels import ADVANTAGES_FILE, LABELS_FILE, label_table
-from pave_core.pool import pool_frames, pool_members
+from pave_core.labels import ADVANTAGES_FILE, DIAGNOSTICS_FILE, LABELS_FILE, label_table
 from stages.common import DATA_ROOT, artifact_dir, existing_output, require_made_from, stage_params
 
 READS = ("relabel",)
@@ -24,22 +28,31 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
     advantages = open_artifact(artifact_dir("advantages", round, data_root), kind="advantages")
     demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")
-    if existing_output(dest, chash, [pool, advantages, demos]) is not None:
+    finished = existing_output(dest, chash, [pool, advantages, demos])
+    if finished is not None:
+        write_bytes_atomic(data_root / f"r{round}" / DIAGNOSTICS_FILE, finished.file(DIAGNOSTICS_FILE).read_bytes())
         return dest
     require_made_from(advantages, pool)
-    frames = pool_frames(pool_members(pool))
     table = pq.read_table(advantages.file(ADVANTAGES_FILE))
     demo_frames = pq.read_table(demos.file(FRAMES_FILE))
     experts = demo_frames.filter(pc.and_(pc.equal(demo_frames["action_source"], "expert"),
                                          pc.equal(demo_frames["outcome"], "success")))
-    labels, warnings = label_table(table, frames["action_source"].to_pylist(), params.relabel.top_fraction, experts,
-                                   unlabelled=params.relabel.unlabelled)
+    hp = params.relabel
+    labels, warnings = label_table(table, hp.top_fraction, experts, mode=hp.mode,
+                                   rank_without_variance=hp.label_without_outcome_variance)
     for warning in warnings:
         print(f"warning: {warning}")
+    outcomes = dict(zip(table["episode_id"].to_pylist(), table["outcome"].to_pylist()))
+    by_label = label_diagnostics(pl.from_arrow(labels), outcomes)
+    diagnostics = {"mode": hp.mode, "scoring": advantages.meta.get("scoring"), "warnings": warnings, "tasks": {
+        task: {**d, **by_label.get(task, {})}
+        for task, d in json.loads(advantages.file(DIAGNOSTICS_FILE).read_text()).items()}}
     with ArtifactWriter(dest, kind="labels", stage="relabel", round=round, config_hash=chash,
                         inputs=[pool, advantages, demos], extra={"warnings": warnings}) as tmp:
         write_parquet(labels, tmp / LABELS_FILE, {
             **lineage_metadata(pool=pool, advantages=advantages, demos=demos),
             "pave.critic_hash": advantages.meta["inputs"][1]["hash"],
             "pave.config_hash": chash, "pave.warnings": "; ".join(warnings)})
+        (tmp / DIAGNOSTICS_FILE).write_text(json.dumps(diagnostics, indent=2, sort_keys=True) + "\n")
+    write_bytes_atomic(data_root / f"r{round}" / DIAGNOSTICS_FILE, (dest / DIAGNOSTICS_FILE).read_bytes())
     return dest

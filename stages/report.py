@@ -1,6 +1,6 @@
 """report: data/report/report.md and its plots, from the artifacts of rounds 0..rounds (success,
-robustness, critic calibration, labels, training logs) and the blind control's evaluation, plus
-the last actor's online efficiency.
+robustness, test conditions, label diagnostics, critic calibration, labels, training logs) and the
+blind control's evaluation, plus the last actor's online efficiency.
 
 dvc.yaml gives it the last round's outputs as deps; earlier rounds are read through the same
 layout, and each round's metrics.json must name the eval artifact beside it and agree with the
@@ -23,8 +23,10 @@ from pave_core.labels import LABELS_FILE
 from pave_core.report import RoundResults, render_report, write_plots
 from pave_core.sim.env import Observation
 from pave_core.train.critic import CALIBRATION_FILE
+from pave_core.labels import DIAGNOSTICS_FILE
 from stages.actor import TRAIN_LOG_FILE
 from stages.common import DATA_ROOT, StageError, artifact_dir, stage_params
+from stages.conditions import CONDITIONS_FILE
 from stages.evaluate import METRICS_FILE, SUCCESS_FILE
 from stages.robustness import ROBUSTNESS_FILE
 
@@ -65,13 +67,15 @@ def load_round(round: int, data_root: Path) -> tuple[RoundResults, list[Artifact
         labels = open_artifact(artifact_dir("labels", round, data_root), kind="labels")
         results.calibration = json.loads(critic.file(CALIBRATION_FILE).read_text())
         results.labels = pl.read_parquet(labels.file(LABELS_FILE))
+        results.diagnostics = json.loads(labels.file(DIAGNOSTICS_FILE).read_text())
+        results.conditions = _json(data_root / f"r{round}" / CONDITIONS_FILE)
         results.hashes |= {"critic": critic.hash, "labels": labels.hash}
     return results, [evaluation, actor]
 
 
 def first_observation(evaluation: Artifact) -> tuple[Observation, str]:
-    """The first held-out observation of an evaluation, as the policy saw it."""
-    row = read_manifest(evaluation, "heldout").sort("episode_id").row(0, named=True)
+    """The first observation of an evaluation (held-out or dev), as the policy saw it."""
+    row = read_manifest(evaluation, {"heldout", "dev"}).sort("episode_id").row(0, named=True)
     episode = read_episode(evaluation.path / row["file"])
     proprio = episode.proprio[0].astype(np.float64)
     observation = Observation(agentview=episode.images["global"][0], wrist=episode.images["wrist"][0],
@@ -104,6 +108,7 @@ def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         (tmp / "efficiency.json").write_text(json.dumps(efficiency, indent=2, sort_keys=True) + "\n")
         (tmp / REPORT_FILE).write_text(render_report(
             rounds, list(params.sim.tasks), efficiency,
-            {"params": f"`{chash[:12]}`", "condition": params.evaluate.condition}, blind_metrics))
+            {"params": f"`{chash[:12]}`", "condition": params.evaluate.condition, "split": params.evaluate.split,
+             "execute_steps": params.evaluate.execute_steps}, blind_metrics))
     print(dest / REPORT_FILE)
     return dest

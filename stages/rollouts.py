@@ -1,5 +1,7 @@
 """collect (round r >= 1): rollouts of round r-1's actor, positive condition, on fresh initial
-states of the evolution split, into data/r<r>/rollouts (episodes/*.mcap + manifest.parquet)."""
+states of the evolution split, into data/r<r>/rollouts (episodes/*.mcap + manifest.parquet); with
+collect_rollouts.correct_after, a stalled rollout is finished by the scripted expert (correction
+steps)."""
 
 from __future__ import annotations
 
@@ -29,5 +31,5 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
             for task in sim.tasks for state in init_state_ids("evolution", rollouts.episodes_per_task, offset)]
     spec = PolicySpec(actor_dir=str(actor.path), policy_version=actor.meta["policy_version"],
                       execute_steps=rollouts.execute_steps, condition="positive", seed=rollouts.seed)
-    return collect_to_artifact(dest, jobs, spec, settings_for(sim, chash), workers=rollouts.workers,
-                               stage="collect", round=round, inputs=[actor])
+    return collect_to_artifact(dest, jobs, spec, settings_for(sim, chash, rollouts=rollouts),
+                               workers=rollouts.workers, stage="collect", round=round, inputs=[actor])

@@ -42,6 +42,10 @@ class FakeEnv:
         success = self.state not in self.spec.never and self.t >= 3 + self.state % 4
         return StepResult(self._observation(render), float(success), success)
 
+    def progress(self) -> float:
+        """Task progress: flat for the ``never`` states (a stalled rollout), rising otherwise."""
+        return 0.0 if self.state in self.spec.never else min(1.0, self.t / 3)
+
     def close(self) -> None:
         pass
 
@@ -59,8 +63,8 @@ class FakeEnvSpec:
 
 
 class FakeController:
-    action_source = "expert"
-    policy_version = "fake-expert"
+    def __init__(self, action_source: str = "expert", policy_version: str = "fake-expert") -> None:
+        self.action_source, self.policy_version = action_source, policy_version
 
     def reset(self, observation, episode_seed: int, instruction: str) -> None:
         self.t = 0
@@ -78,6 +82,7 @@ class FakeController:
 @dataclass(frozen=True)
 class FakeControllerSpec:
     policy_version: str = "fake-expert"
+    action_source: str = "expert"
 
     def build(self, task: str) -> FakeController:
-        return FakeController()
+        return FakeController(self.action_source, self.policy_version)

@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import yaml
 from pave_core.config import compose_params_yaml, parse_params
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
 spec = importlib.util.spec_from_file_location("ablations", ROOT / "scripts" / "ablations.py")
 ablations = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(ablations)
@@ -39,6 +41,10 @@ def _exp_show():
     return json.loads((ROOT / "tests" / "data" / "dvc_exp_show.json").read_text())
 
 
+def _runs(shown):
+    return ablations.experiments(shown)
+
+
 def _revs(shown):
     return [rev for baseline in shown for group in baseline.get("experiments") or [] for rev in group["revs"]]
 
@@ -54,30 +60,31 @@ def _with_e_s2_at_round_3(shown):
 def test_tabulate_means_and_standard_deviations_over_seeds():
     shown = _exp_show()
     entry = {"name": "e", "set": [], "rows": {"base": "base row", "last": "last row"}}
-    table = ablations.tabulate([entry, {"name": "missing", "set": [], "rows": {"base": "x"}}], shown, [1, 2])
+    table = ablations.tabulate([entry, {"name": "missing", "set": [], "rows": {"base": "x"}}], _runs(shown), [1, 2])
     lines = table.splitlines()
-    # experiments e-s1, e-s2: r0 mean 0.1 and 0.2, r1 (rounds = 1) 0.7 and 0.7
-    assert lines[2] == "| base row | e (base) | 1, 2 | 15.0 ± 7.1 | 10.0 / 20.0 | 15.0 ± 7.1 |"
-    assert lines[3] == "| last row | e (round 1) | 1, 2 | 70.0 ± 0.0 | 70.0 / 70.0 | 70.0 ± 0.0 |"
+    # experiments e-s1, e-s2: r0 mean 0.1 and 0.2, r1 (rounds = 1) 0.7 and 0.7, 50 Lift episodes each;
+    # pooled 15 of 100 -> Wilson [9.3, 23.4], 70 of 100 -> [60.4, 78.1]
+    assert lines[2] == "| base row | e (base) | 1, 2 | 15.0 ± 7.1 | 10.0 / 20.0 | 15.0 [9, 23] |"
+    assert lines[3] == "| last row | e (round 1) | 1, 2 | 70.0 ± 0.0 | 70.0 / 70.0 | 70.0 [60, 78] |"
     assert lines[4].startswith("| x | missing (base) | — |")
-    assert ablations.tabulate([entry], shown, [1, 2], kinds=("last",)).splitlines()[2:] == [lines[3]]
+    assert ablations.tabulate([entry], _runs(shown), [1, 2], kinds=("last",)).splitlines()[2:] == [lines[3]]
 
 
 def test_tabulate_names_the_round_of_last_rows_and_shows_mixed_rounds():
     shown = _with_e_s2_at_round_3(_exp_show())
     entry = {"name": "e", "set": [], "rows": {"last": "last row"}}
-    (row,) = ablations.tabulate([entry], shown, [1, 2]).splitlines()[2:]
+    (row,) = ablations.tabulate([entry], _runs(shown), [1, 2]).splitlines()[2:]
     assert row.startswith("| last row | e (rounds 1, 3) | 1, 2 |")
 
 
 def test_rounds_rows_read_every_round_and_show_the_seeds_that_reached_it():
     shown = _with_e_s2_at_round_3(_exp_show())  # round 1 has e-s1 alone, round 2 nobody
     entry = {"name": "e", "set": [], "rows": {"base": "base row", "last": "last row"}}
-    lines = ablations.tabulate([entry], shown, [1, 2], kinds=("rounds",)).splitlines()[2:]
-    assert lines == ["| base row | e (round 0) | 1, 2 | 15.0 ± 7.1 | 10.0 / 20.0 | 15.0 ± 7.1 |",
-                     "| last row | e (round 1) | 1 | 70.0 | 70.0 | 70.0 |",
+    lines = ablations.tabulate([entry], _runs(shown), [1, 2], kinds=("rounds",)).splitlines()[2:]
+    assert lines == ["| base row | e (round 0) | 1, 2 | 15.0 ± 7.1 | 10.0 / 20.0 | 15.0 [9, 23] |",
+                     "| last row | e (round 1) | 1 | 70.0 | 70.0 | 70.0 [56, 81] |",
                      "| last row | e (round 2) | — | — | — | — |",
-                     "| last row | e (round 3) | 2 | 70.0 | 70.0 | 70.0 |"]
+                     "| last row | e (round 3) | 2 | 70.0 | 70.0 | 70.0 [56, 81] |"]
 
 
 def test_a_tag_names_the_queued_experiments_and_the_table_reads_those():
@@ -88,8 +95,8 @@ def test_a_tag_names_the_queued_experiments_and_the_table_reads_those():
     (rev,) = [rev for rev in _revs(shown) if rev.get("name") == "e-s1"]
     rev["name"] = "e-t-s1"
     entry = {"name": "e", "set": [], "rows": {"base": "base row"}}
-    assert ablations.tabulate([entry], shown, [1, 2], tag="t").splitlines()[2] == \
-        "| base row | e (base) | 1 | 10.0 | 10.0 | 10.0 |"
+    assert ablations.tabulate([entry], _runs(shown), [1, 2], tag="t").splitlines()[2] == \
+        "| base row | e (base) | 1 | 10.0 | 10.0 | 10.0 [4, 21] |"
 
 
 def test_unknown_set_is_refused():
@@ -107,3 +114,64 @@ def test_common_settings_come_before_the_ablation_own():
     entry = {"name": "full", "set": ["actor.lambda_mh=0"], "rows": {"last": "x"}}
     (command,) = ablations.queue_commands([entry], [0], ["evaluate@1"], common=["rounds=1"])
     assert command[6:10] == ["-S", "rounds=1", "-S", "actor.lambda_mh=0"] and command[-1] == "evaluate@1"
+
+
+def test_dev_tuning_runs_evaluate_on_dev_and_say_so_in_their_names():
+    entry = {"name": "full", "set": [], "rows": {"last": "x"}}
+    (command,) = ablations.queue_commands([entry], [1], [], tag="t", split="dev")
+    assert command[5] == "full-dev-t-s1" and "evaluate.split=dev" in command
+    (held_out,) = ablations.queue_commands([entry], [1], [])
+    assert not any("evaluate.split" in arg for arg in held_out)
+
+
+def _outcomes(successes: list[int]) -> dict:
+    return {"Lift": {str(3_000_000 + i): v for i, v in enumerate(successes)}}
+
+
+def _run(rounds_outcomes: list[list[int]]) -> dict:
+    metrics = {f"data/r{r}/metrics.json": {"mean_success_rate": sum(o) / len(o), "success_rate": {"Lift": sum(o) / len(o)},
+                                           "episodes": {"Lift": len(o)}} for r, o in enumerate(rounds_outcomes)}
+    return {"params": {"rounds": len(rounds_outcomes) - 1}, "metrics": metrics,
+            "outcomes": {f"data/r{r}/outcomes.json": _outcomes(o) for r, o in enumerate(rounds_outcomes)}}
+
+
+def test_against_a_control_pairs_the_same_episodes_and_clusters_by_seed():
+    runs = {"pave-s0": _run([[0, 0, 1, 1], [1, 1, 1, 1]]), "pave-s1": _run([[0, 0, 0, 1], [1, 0, 1, 1]]),
+            "bc-s0": _run([[0, 0, 1, 1], [1, 0, 1, 1]]), "bc-s1": _run([[0, 0, 0, 1], [1, 0, 1, 1]])}
+    pave = {"name": "pave", "set": [], "rows": {"last": "PAVE"}}
+    (row,) = ablations.tabulate([pave], runs, [0, 1], kinds=("last",), against="bc").splitlines()[2:]
+    # seed 0: d = 0, 1, 0, 0; seed 1: d = 0, 0, 0, 0: mean 1/8; cluster sums of d - 1/8: 0.5, -0.5 ->
+    # se = sqrt(2 / 1 * (0.25 + 0.25) / 8^2) = 0.125
+    assert row.endswith("| +12.5 ± 12.5 (1.0 SE) |")
+    (row,) = ablations.tabulate([pave], runs, [0, 1], kinds=("last",), against="base").splitlines()[2:]
+    # against its own base: seed 0 d = 1, 1, 0, 0; seed 1 d = 1, 0, 1, 0: mean 0.5, cluster sums 0, 0
+    assert row.endswith("| +50.0 ± 0.0 |")
+
+
+def test_conditions_and_diagnostics_tables_from_their_metrics():
+    conditions = {"conditions": {c: {"mean_success_rate": r} for c, r in (("positive", 0.75), ("null", 0.5),
+                                                                             ("negative", 0.25))}}
+    runs = {"e-s0": {"params": {"rounds": 1}, "metrics": {"data/r1/conditions.json": conditions, "data/r1/diagnostics.json": {
+        "tasks": {"Lift": {"successes": 3, "episodes": 4, "auc_advantage_in_sample": 0.5, "auc_advantage_cross_fit": 0.9,
+                           "auc_value_s0_cross_fit": None, "auc_positive_label": 0.75}}}},
+        "outcomes": {"data/r1/condition_outcomes.json": {"positive": _outcomes([1, 1, 1, 0]), "null": _outcomes([1, 1, 0, 0]),
+                                                         "negative": _outcomes([1, 0, 0, 0])}}}}
+    entry = {"name": "e", "set": [], "rows": {"last": "x"}}
+    (row,) = ablations.tabulate_conditions([entry], runs, [0]).splitlines()[2:]
+    assert row == "| e | 1 | 0 | 75.0 | 50.0 | 25.0 | +25.0 (1 seed) | +50.0 (1 seed) |"
+    (row,) = ablations.tabulate_diagnostics([entry], runs, [0]).splitlines()[2:]
+    assert row == "| e | 1 | Lift | 0 | 3/4 | 0.50 | 0.90 | — | 0.75 |"
+
+
+def test_write_replaces_only_its_block_and_refuses_an_unknown_one(tmp_path):
+    page = tmp_path / "results.md"
+    page.write_text("# Results\n\n<!-- BEGIN generated:t -->\nold\n<!-- END generated:t -->\n\nprose\n")
+    snapshot = tmp_path / "s.json"
+    snapshot.write_text(json.dumps({"experiments": _runs(_exp_show())}))
+    argv = ["tabulate", "--set", "core", "--only", "full", "--from", str(snapshot), "--write", str(page), "--block", "t"]
+    ablations.main(argv)
+    text = page.read_text()
+    assert text.startswith("# Results\n\n<!-- BEGIN generated:t -->\n`python scripts/ablations.py tabulate")
+    assert "| row | experiment |" in text and "old" not in text and text.endswith("\nprose\n")
+    with pytest.raises(SystemExit, match="no block 'nope'"):
+        ablations.main(argv[:-1] + ["nope"])

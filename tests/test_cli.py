@@ -129,7 +129,7 @@ def test_a_stage_reading_another_split_refuses_to_run(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("rows, named", [
-    ("task,init_state_id\nLift,3000001\nLift,7\n", "init_state_id 7 of Lift is from split 'demo'; evaluate reads only heldout"),
+    ("task,init_state_id\nLift,3000001\nLift,7\n", "init_state_id 7 of Lift is from split 'demo'; this evaluation reads only heldout"),
     ("task,init_state_id\nDoor,3000001\n", "task 'Door' is not one of sim.tasks"),
     ("task,state\nLift,3000001\n", "needs columns task and init_state_id (missing ['init_state_id'])"),
     ("task,init_state_id\nLift,three\n", "init_state_id must hold integers"),

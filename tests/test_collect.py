@@ -129,3 +129,21 @@ def test_resume_discards_corrupt_and_foreign_episodes(tmp_path):
     collected = []
     _collect(dest, on_episode=lambda meta: collected.append(meta.episode_id))
     assert len(collected) == len(JOBS)
+
+
+def test_a_stalled_rollout_is_finished_by_the_scripted_expert_as_correction_steps(tmp_path):
+    """Simulated corrections: state 1 never progresses, so after correct_after steps the expert
+    takes over; state 0 progresses and stays the policy's."""
+    jobs = [EpisodeJob("Lift", state, "evolution", 1) for state in init_state_ids("evolution", 2)]
+    env = FakeEnvSpec(never=frozenset({jobs[1].init_state_id}))
+    settings = dataclasses.replace(_settings(env), correct_after=3)
+    dest = collect_to_artifact(tmp_path / "rollouts", jobs, FakeControllerSpec("fake-policy", "policy"), settings,
+                               workers=1, stage="collect", round=1)
+    progressing, stalled = (read_episode(dest / f"episodes/{j.episode_id}.mcap") for j in jobs)
+    assert set(progressing.action_source) == {"policy"} and progressing.meta.outcome == "success"
+    assert stalled.action_source == ["policy"] * 3 + ["correction"] * 7  # stalled at the 3rd flat step
+    assert stalled.policy_version == ["fake-policy"] * 3 + ["expert"] * 7
+    assert stalled.meta.action_source == "policy" and stalled.meta.length == 10
+    off = collect_to_artifact(tmp_path / "off", jobs, FakeControllerSpec("fake-policy", "policy"), _settings(env),
+                              workers=1, stage="collect", round=1)
+    assert set(read_episode(off / f"episodes/{jobs[1].episode_id}.mcap").action_source) == {"policy"}

@@ -61,3 +61,25 @@ def test_hash_covers_exactly_the_sections_read(tmp_path):
     # defaults written out or left implicit hash the same
     explicit = parse_params(yaml.safe_load("sim: {image_size: 64}"))
     assert config_hash(base, ["sim"]) == config_hash(explicit, ["sim"])
+
+
+def test_the_paper_execution_horizon_and_n_tied_to_h():
+    params = parse_params({})
+    assert params.evaluate.execute_steps == params.collect_rollouts.execute_steps == params.advantages.n_step == 20
+    message = _error({"advantages": {"n_step": 8}})
+    assert "advantages.n_step (8) differs from the action chunk H (20)" in message and "untie_n_from_h" in message
+    assert parse_params({"advantages": {"n_step": 8, "untie_n_from_h": True}}).advantages.n_step == 8
+    # executing fewer actions than the chunk is an ablation of the execution horizon, not of N
+    assert parse_params({"evaluate": {"execute_steps": 8}, "collect_rollouts": {"execute_steps": 8}})
+
+
+def test_the_chunk_the_config_ties_n_to_is_the_models():
+    from pave_core.config import ACTION_CHUNK
+    from pave_core.models.config import ActorConfig
+
+    assert ActorConfig.tiny().chunk_size == ActorConfig.paper().chunk_size == ACTION_CHUNK
+
+
+def test_evaluation_split_is_dev_or_heldout():
+    assert parse_params({"evaluate": {"split": "dev"}}).evaluate.split == "dev"
+    assert _error({"evaluate": {"split": "evolution"}}).startswith("params.yaml: evaluate.split:")

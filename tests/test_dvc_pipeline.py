@@ -25,7 +25,8 @@ STAGES = {
     "critic": ("stages.critic", "READS"), "advantages": ("stages.advantages", "READS"),
     "relabel": ("stages.relabel", "READS"), "actor": ("stages.evolve", "READS"),
     "evaluate": ("stages.evaluate", "READS"), "robustness_base": ("stages.robustness", "READS"),
-    "robustness": ("stages.robustness", "READS"), "report": ("stages.report", "READS"),
+    "robustness": ("stages.robustness", "READS"), "conditions": ("stages.conditions", "READS"),
+    "report": ("stages.report", "READS"),
 }
 STAGE_MODULES = {name: module for name, (module, _) in STAGES.items()}
 

@@ -7,13 +7,20 @@ import pytest
 from pave_core.labels import NonFiniteValueError, advantage_table, label_table
 
 
-def _frames(episodes):
+def _frames(episodes, sources=None):
+    """Frames of (id, task, outcome, segments) episodes; segment 0 is the policy, 1 a correction."""
     rows = []
     for episode_id, task, outcome, segments in episodes:
         for t, segment in enumerate(segments):
             rows.append({"episode_id": episode_id, "task": task, "t": t, "length": len(segments),
-                         "outcome": outcome, "segment": segment})
+                         "outcome": outcome, "segment": segment,
+                         "action_source": "correction" if segment else "policy"})
     return pa.Table.from_pylist(rows)
+
+
+def _values(values):
+    """The same critic values in-sample and cross-fitted (the tables' arithmetic is the same)."""
+    return {"in_sample": np.asarray(values), "cross_fit": np.asarray(values) - 0.01}
 
 
 EPISODES = [
@@ -27,7 +34,7 @@ M = {"Lift": 10, "Stack": 10}
 
 def test_advantages_on_hand_computed_episodes():
     values = np.array([-0.2, -0.15, -0.1, -0.05, -0.9, -0.8, -0.7, -0.01, -0.3, -0.2, -0.1, -0.05])
-    table = advantage_table(_frames(EPISODES), values, M, n_step=2, chunk=2).to_pylist()
+    table = advantage_table(_frames(EPISODES), _values(values), M, n_step=2, chunk=2).to_pylist()
     ok = [r for r in table if r["episode_id"] == "ok"]
     # success, L = 4, M = 10: r = [-1, -1, -1, 0]; G = [-3, -2, -1, 0]; y = G / 20
     assert [r["reward"] for r in ok] == [-1, -1, -1, 0]
@@ -48,13 +55,25 @@ def test_advantages_on_hand_computed_episodes():
     assert short[0]["eligible"] is False and short[0]["nstep_return"] == 0.0  # r_0 = 0 (success)
     mixed = [r for r in table if r["episode_id"] == "mixed"]
     assert [r["eligible"] for r in mixed] == [True, False, True, False]  # chunk at t=1 crosses the break
+    assert [r["action_source"] for r in mixed] == ["policy", "policy", "correction", "correction"]
+    # both scorings are kept: a constant shift of every V leaves A unchanged except where no bootstrap
+    assert [r["advantage_in_sample"] for r in ok] == pytest.approx([0.0, 0.0, 0.05, 0.05])
+    assert [r["advantage_cross_fit"] for r in ok] == pytest.approx([0.0, 0.0, 0.06, 0.06])
+    assert [r["value_cross_fit"] for r in ok] == pytest.approx([-0.21, -0.16, -0.11, -0.06])
+    scored_cross_fit = advantage_table(_frames(EPISODES), _values(values), M, n_step=2, chunk=2, scoring="cross_fit")
+    assert scored_cross_fit["advantage"].to_pylist() == scored_cross_fit["advantage_cross_fit"].to_pylist()
+
+
+def _lift_table():
+    return advantage_table(_frames(EPISODES[:2]), _values([-0.2, -0.15, -0.1, -0.05, -0.9, -0.8, -0.7]),
+                           M, n_step=2, chunk=2)
+
+
+EXPERTS = pa.table({"episode_id": ["demo"], "task": ["Lift"], "t": pa.array([0], pa.int32())})
 
 
 def test_labels_top_fraction_per_task_experts_and_warning():
-    table = advantage_table(_frames(EPISODES[:2]), np.array([-0.2, -0.15, -0.1, -0.05, -0.9, -0.8, -0.7]),
-                            M, n_step=2, chunk=2)
-    experts = pa.table({"episode_id": ["demo"], "task": ["Lift"], "t": pa.array([0], pa.int32())})
-    labels, warnings = label_table(table, ["policy"] * table.num_rows, 0.3, experts)
+    labels, warnings = label_table(_lift_table(), 0.3, EXPERTS)
     rows = labels.to_pylist()
     # eligible Lift chunks: ok t=0,1,2 (A = 0, 0, 0.05) and bad t=0,1 (A = 0.1, 0.25): ceil(0.3 * 5) = 2
     positive = [(r["episode_id"], r["t"]) for r in rows if r["label"] == "positive" and r["source"] == "critic"]
@@ -63,14 +82,34 @@ def test_labels_top_fraction_per_task_experts_and_warning():
     assert rows[-1] == {"episode_id": "demo", "task": "Lift", "t": 0, "advantage": None, "label": "positive",
                         "source": "expert"}
     assert warnings == []
-    # the unlabelled BC control trains the same chunks, all under the null condition
-    unlabelled, _ = label_table(table, ["policy"] * table.num_rows, 0.3, experts, unlabelled=True)
-    assert [r["label"] for r in unlabelled.to_pylist()] == [None if r["label"] is None else "null" for r in rows]
-    only_short = advantage_table(_frames(EPISODES[2:3]), np.array([-0.1]), M, n_step=2, chunk=2)
-    labels, warnings = label_table(only_short, ["policy"], 0.3)
-    assert labels["label"].to_pylist() == [None] and "Lift" in warnings[0]
+    only_short = advantage_table(_frames(EPISODES[2:3] + [("f", "Lift", "failure", [0])]), _values([-0.1, -0.5]), M,
+                                 n_step=2, chunk=2)
+    labels, warnings = label_table(only_short, 0.3)
+    assert labels["label"].to_pylist() == [None, None] and "Lift" in warnings[0]
+
+
+def test_control_modes_label_the_same_chunks_differently():
+    table = _lift_table()
+    critic = [r["label"] for r in label_table(table, 0.3, EXPERTS)[0].to_pylist()]
+    modes = {mode: [r["label"] for r in label_table(table, 0.3, EXPERTS, mode=mode)[0].to_pylist()]
+             for mode in ("unlabelled", "success_filtered", "oracle")}
+    # rows: ok t=0..3 (success; t=3 ineligible), bad t=0..2 (failure; t=2 ineligible), then the demo
+    assert modes["unlabelled"] == [None if label is None else "null" for label in critic]
+    assert modes["success_filtered"] == ["null", "null", "null", None, None, None, None, "null"]
+    assert modes["oracle"] == ["positive"] * 3 + [None] + ["negative"] * 2 + [None, "positive"]
+
+
+def test_a_task_without_outcome_variance_is_trained_under_null_unless_asked():
+    both_fail = [("a", "Lift", "failure", [0, 0, 0]), ("b", "Lift", "failure", [0, 0, 0, 1, 1])]
+    table = advantage_table(_frames(both_fail), _values(np.linspace(-0.9, -0.5, 8)), M, n_step=2, chunk=2)
+    labels, warnings = label_table(table, 0.3)
+    # a: t=0,1 eligible, t=2 too short; b: policy t=0,1 eligible, t=2 crosses the break, t=3-4 corrections
+    assert labels["label"].to_pylist() == ["null", "null", None, "null", "null", None, "positive", "positive"]
+    assert len(warnings) == 1 and "every one of its 2 pooled episodes failed" in warnings[0]
+    ranked, warnings = label_table(table, 0.3, rank_without_variance=True)
+    assert set(ranked["label"].to_pylist()[:4]) - {None} == {"positive", "negative"} and warnings == []
 
 
 def test_non_finite_critic_values_are_refused():
     with pytest.raises(NonFiniteValueError, match="episode bad"):
-        advantage_table(_frames(EPISODES[:2]), np.array([0, 0, 0, 0, np.nan, 0, 0]), M, n_step=2, chunk=2)
+        advantage_table(_frames(EPISODES[:2]), _values([0, 0, 0, 0, np.nan, 0, 0]), M, n_step=2, chunk=2)

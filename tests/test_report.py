@@ -3,7 +3,8 @@
 import polars as pl
 import pytest
 
-from pave_core.report import RoundResults, binomial_stderr, label_table, render_report, success_table
+from pave_core.report import (RoundResults, conditions_table, diagnostics_table, label_table, render_report,
+                              success_table)
 
 
 def _round(r: int, lift: float, stack: float, labels: pl.DataFrame | None = None) -> RoundResults:
@@ -18,37 +19,54 @@ def _round(r: int, lift: float, stack: float, labels: pl.DataFrame | None = None
                         calibration=calibration, labels=labels)
 
 
-def test_binomial_standard_error():
-    assert binomial_stderr(0.5, 4) == pytest.approx(0.25)
-    assert binomial_stderr(1.0, 50) == 0.0
-
-
 BLIND = {"success_rate": {"Lift": 0.25, "Stack": 0.0}, "episodes": {"Lift": 4, "Stack": 50},
          "mean_success_rate": 0.125, "artifact": "e" * 64}
 
 
-def test_success_table_rows_carry_rates_errors_and_the_eval_hash_then_the_blind_control():
+def test_success_table_rows_carry_rates_wilson_intervals_and_the_eval_hash_then_the_blind_control():
     table = success_table([_round(0, 0.5, 0.02), _round(1, 0.75, 0.1)], ["Lift", "Stack"], BLIND)
     lines = table.splitlines()
-    assert lines[2] == "| 0 | 50.0 ± 25.0 | 2.0 ± 2.0 | 26.0 | 54 | `000000000000` |"
-    assert lines[3].startswith("| 1 | 75.0 ± 21.7 | 10.0 ± 4.2 | 42.5 | 54 | `111111111111` |")
-    assert lines[4] == "| blind control | 25.0 ± 21.7 | 0.0 ± 0.0 | 12.5 | 54 | `eeeeeeeeeeee` |"
+    # Wilson 95%: 2 of 4 -> [15, 85]; 1 of 50 -> [0.35, 10.5]; 3 of 4 -> [30, 95]; 0 of 50 -> [0, 7.1]
+    assert lines[2] == "| 0 | 50.0 [15, 85] | 2.0 [0, 10] | 26.0 | 54 | `000000000000` |"
+    assert lines[3] == "| 1 | 75.0 [30, 95] | 10.0 [4, 21] | 42.5 | 54 | `111111111111` |"
+    assert lines[4] == "| blind control | 25.0 [5, 70] | 0.0 [0, 7] | 12.5 | 54 | `eeeeeeeeeeee` |"
 
 
-def test_label_table_counts_labels_per_source_and_the_ineligible_nulls():
-    labels = pl.DataFrame({"task": ["Lift"] * 6, "source": ["critic"] * 4 + ["expert"] * 2,
-                           "label": ["positive", "negative", "negative", None, "positive", "positive"],
-                           "advantage": [0.3, -0.1, -0.5, None, None, None]})
+def test_label_table_counts_labels_per_source_and_the_untrained_chunks():
+    labels = pl.DataFrame({"task": ["Lift"] * 8, "source": ["critic"] * 5 + ["correction"] + ["expert"] * 2,
+                           "label": ["positive", "negative", "negative", None, "null", "positive", "positive",
+                                     "positive"],
+                           "advantage": [0.3, -0.1, -0.5, None, 0.0, 0.2, None, None]})
     row = label_table([_round(1, 0.5, 0.5, labels)]).splitlines()[2]
-    assert row == "| 1 | Lift | 1 | 2 | 1 | 2 | -0.1000 | `dddddddddddd` |"
+    assert row == "| 1 | Lift | 1 | 2 | 1 | 1 | 1 | 2 | -0.1000 | `dddddddddddd` |"
+
+
+DIAGNOSTICS = {"tasks": {"Lift": {
+    "successes": 3, "episodes": 4, "outcome_variance": 0.1875, "auc_advantage_in_sample": 0.5,
+    "auc_advantage_cross_fit": 0.875, "auc_value_s0_cross_fit": 1.0, "auc_positive_label": 0.75,
+    "labels_by_outcome": {"success": {"positive": 3, "negative": 1, "null": 0, "untrained": 2},
+                          "failure": {"positive": 0, "negative": 2, "null": 0, "untrained": 0}}}}}
+CONDITIONS = {"episodes_per_task": 2, "conditions": {c: {"mean_success_rate": r} for c, r in
+                                                     (("positive", 0.75), ("null", 0.5), ("negative", 0.25))},
+              "positive_minus_null": {"points": 25.0, "se_points": 16.37}, "positive_minus_negative":
+                  {"points": 50.0, "se_points": 18.9}}
+
+
+def test_diagnostics_and_conditions_tables():
+    row = diagnostics_table([_round(1, 0.5, 0.5)] + [RoundResults(2, {}, {}, pl.DataFrame(), {}, diagnostics=DIAGNOSTICS)])
+    assert row.splitlines()[2] == "| 2 | Lift | 3/4 | 0.188 | 0.50 | 0.88 | 1.00 | 0.75 | 3/6 | 0/2 |"
+    table = conditions_table([RoundResults(1, {}, {}, pl.DataFrame(), {}, conditions=CONDITIONS)])
+    assert table.splitlines()[2] == "| 1 | 75.0 | 50.0 | 25.0 | +25.0 ± 16.4 | +50.0 ± 18.9 | 2 |"
 
 
 def test_report_has_every_section_and_weighted_calibration_error():
     text = render_report([_round(0, 0.5, 0.0), _round(1, 1.0, 0.5)], ["Lift", "Stack"],
                          {"p50_ms": 10.0, "p95_ms": 20.0, "online_parameters": 1000, "offline_only_parameters": 10,
-                          "peak_rss_mib": 400.0, "calls": 5}, {"params": "`p`", "condition": "positive"}, BLIND)
-    for heading in ("Held-out success per round", "Robustness suite", "Critic calibration", "Labels per round",
-                    "Actor training", "Online efficiency", "Rollouts"):
+                          "peak_rss_mib": 400.0, "calls": 5},
+                         {"params": "`p`", "condition": "positive", "split": "heldout", "execute_steps": 20}, BLIND)
+    for heading in ("Success per round on heldout", "Robustness suite", "Test-condition sensitivity",
+                    "Label diagnostics", "Critic calibration", "Labels per round", "Actor training",
+                    "Online efficiency", "Rollouts"):
         assert f"## {heading}" in text
     assert "| 1 | 4 | 0.1250 | `bbbbbbbbbbbb` |" in text  # (3 * 0.1 + 1 * 0.2) / 4
     assert "| 1 | 75.0 | 50.0 | 50.0 |" in text  # round, clean mean, camera, average

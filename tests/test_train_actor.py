@@ -14,8 +14,8 @@ from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
 from pave_core.policy import load_policy
 import pave_core.train.actor
-from pave_core.train.actor import (TrainingPart, _chunks, _current_tokens, build_training_set, curriculum_weights,
-                                   make_batch, train_actor)
+from pave_core.train.actor import (PREDICTIVE_ONLY, TrainingPart, _chunks, _current_tokens, build_training_set,
+                                   curriculum_weights, make_batch, train_actor)
 import stages.actor
 from tests.fakes import FakeEnvSpec
 from tests.test_features import encoded  # noqa: F401  (fixture)
@@ -115,6 +115,26 @@ def test_mixture_shares_and_target_rows_of_two_parts(trained):
                                  normalizer=single.normalizer)
     pool_weights = grouped.sample_weight[n:]
     assert torch.allclose(pool_weights, pool_weights[0]) and pool_weights.sum().item() == pytest.approx(0.5)
+
+
+def test_predictive_only_anchors_train_their_pairs_and_no_action(trained):
+    """A pooled anchor whose chunk is ineligible keeps its L_local / L_MH pairs (eq. 6, 11 use the pair
+    masks) and contributes nothing to L_FM (eq. 3: m^a all 0)."""
+    _, single, _ = trained
+    features = load_features(open_artifact(trained[0].parent / "features"))
+    config = fixture_config()
+    data = build_training_set([TrainingPart(features, lambda row: PREDICTIVE_ONLY)], config.horizon_fractions,
+                              config.chunk_size, normalizer=single.normalizer)
+    assert len(data.conditions) == len(single.conditions) and set(data.conditions) == {"null"}
+    assert not data.chunk_mask.any() and torch.equal(data.mh_rows, single.mh_rows)
+    batch = make_batch(data, torch.arange(len(data.conditions)), pave_core.train.actor.make_tokenizer(config), config,
+                       torch.Generator().manual_seed(0), label_dropout=0.0)
+    assert batch["action_mask"].sum() == 0 and batch["mh_mask"].sum() > 0 and batch["local_mask"].sum() > 0
+    actor = load_actor(trained[0]).train()
+    losses = actor.forward_train(batch)
+    assert losses["fm"].item() == 0.0 and losses["mh"].item() > 0 and losses["local"].item() > 0
+    losses["loss"].backward()
+    assert actor.mh_predictor.mlp[0].weight.grad.abs().sum() > 0  # the predictive terms still train
 
 
 def _two_task_features(features):

@@ -292,6 +292,18 @@ class SimEnv:
         """Whether the task is solved in the current state."""
         return bool(self._env._check_success())
 
+    def progress(self) -> float:
+        """Task progress of the current state: robosuite's shaped reward (reaching, grasping,
+        lifting, aligning or hovering, and 1 when solved), in [0, 1]. It only tells a stalled
+        rollout apart (simulated corrections); nothing trains on it."""
+        env = self._env
+        shaping = env.reward_shaping
+        env.reward_shaping = True
+        try:
+            return float(env.reward(None)) / (env.reward_scale or 1.0)
+        finally:
+            env.reward_shaping = shaping
+
     def close(self) -> None:
         if self._closed:
             return

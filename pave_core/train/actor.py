@@ -35,6 +35,11 @@ from pave_core.sim.tasks import TASKS
 from pave_core.targets import LOCAL_HORIZON, horizon_label
 
 CONDITIONS = ("positive", "negative", "null")
+# What ``TrainingPart.condition_of`` returns for an anchor that trains the predictive losses only:
+# its chunk is no valid action chunk (ineligible, or filtered out by a control), so its action mask
+# is all 0 (no L_FM), while its local and multi-horizon pairs count wherever they are valid (eq. 6,
+# 11: the pair masks, not the chunk, decide those terms).
+PREDICTIVE_ONLY = "predictive-only"
 
 
 @dataclass
@@ -91,7 +96,8 @@ def _target_rows(features: Features, fractions: Sequence[float]) -> tuple[np.nda
 @dataclass(frozen=True)
 class TrainingPart:
     """One source of anchors: a features artifact, which of its anchors train under which condition
-    (``condition_of(frame) -> 'positive' | 'negative' | 'null' | None``, None = not trained on), and
+    (``condition_of(frame) -> 'positive' | 'negative' | 'null' | PREDICTIVE_ONLY | None``, None = not
+    trained on at all), and
     the share of every batch its ``group`` gets, spread evenly over all the group's anchors (the 3:1
     demo:evolution mixture of eq. 19: every pooled anchor is equally likely, whatever its round)."""
 
@@ -118,6 +124,9 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
         chunks, mask = _chunks(frames, horizon)
         local_row, mh_rows = _target_rows(part.features, fractions)
         conditions = [part.condition_of(row) for row in frames.to_pylist()]
+        predictive_only = np.array([c == PREDICTIVE_ONLY for c in conditions], dtype=bool)
+        mask = mask & ~predictive_only[:, None]
+        conditions = ["null" if c == PREDICTIVE_ONLY else c for c in conditions]
         keep = np.array([c is not None for c in conditions], dtype=bool)
         if keep.any():
             feature_rows = torch.from_numpy(frames["feature_row"].to_numpy()[keep])

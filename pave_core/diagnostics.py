@@ -1,0 +1,96 @@
+"""Does a round's advantage signal mean anything? Per-task label diagnostics (issue: labels that
+carry signal), computed from the sidecars, never from held-out episodes.
+
+A critic that memorises its pool makes the in-sample advantage A_t = e_{t+N} - e_t a difference
+of fitting residuals, so every quality figure is given in-sample and trajectory-level
+cross-fitted (each episode scored by critics that never trained on it):
+
+- ``outcome_variance``: how many pooled episodes of the task succeeded; with none or all of them
+  there is nothing for a critic to rank (its targets depend on t alone);
+- ``roc_auc`` of the chunk advantage, of V(s_0) and of the positive label against the episode's
+  success: 0.5 is chance, 1.0 orders every successful episode's chunks above every failed one's;
+- positives by outcome: how the labels split successful and failed episodes' chunks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+
+
+def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float | None:
+    """Area under the ROC curve of ``scores`` for the binary ``positive``: the probability that a
+    random positive outscores a random negative, ties counting one half (Mann-Whitney U / n1 n0).
+    None when either class is empty."""
+    scores = np.asarray(scores, dtype=float)
+    positive = np.asarray(positive, dtype=bool)
+    n_pos, n_neg = int(positive.sum()), int((~positive).sum())
+    if n_pos == 0 or n_neg == 0:
+        return None
+    order = np.argsort(scores, kind="stable")
+    ranks = np.empty(len(scores))
+    sorted_scores = scores[order]
+    # average ranks (1-based) over runs of tied scores
+    boundaries = np.flatnonzero(np.diff(sorted_scores)) + 1
+    starts = np.concatenate([[0], boundaries])
+    stops = np.concatenate([boundaries, [len(scores)]])
+    for start, stop in zip(starts, stops):
+        ranks[order[start:stop]] = (start + 1 + stop) / 2
+    u = ranks[positive].sum() - n_pos * (n_pos + 1) / 2
+    return float(u / (n_pos * n_neg))
+
+
+def outcome_variance(successes: int, episodes: int) -> dict:
+    """Counts and the Bernoulli variance p (1 - p) of a task's pooled episode outcomes."""
+    rate = successes / episodes if episodes else None
+    return {"episodes": episodes, "successes": successes, "success_rate": rate,
+            "outcome_variance": None if rate is None else rate * (1 - rate)}
+
+
+def _rounded(value: float | None) -> float | None:
+    return None if value is None else round(value, 4)
+
+
+def advantage_diagnostics(advantages: pl.DataFrame) -> dict[str, dict]:
+    """Per task, from advantages.parquet rows of the critic-ranked (policy) steps: the outcome
+    variance of its episodes and the AUCs against episode success of the eligible chunks'
+    in-sample and cross-fitted advantages and of each episode's V(s_0)."""
+    result = {}
+    for task in sorted(advantages["task"].unique().to_list()):
+        rows = advantages.filter(pl.col("task") == task)
+        episodes = rows.group_by("episode_id").agg(
+            success=(pl.col("outcome").first() == "success"),
+            v0_in_sample=pl.col("value_in_sample").sort_by("t").first(),
+            v0_cross_fit=pl.col("value_cross_fit").sort_by("t").first()).sort("episode_id")
+        chunks = rows.filter(pl.col("eligible"))
+        success = (chunks["outcome"] == "success").to_numpy()
+        result[task] = {
+            **outcome_variance(int(episodes["success"].sum()), episodes.height),
+            "eligible_chunks": chunks.height,
+            "auc_advantage_in_sample": _rounded(roc_auc(chunks["advantage_in_sample"].to_numpy(), success)),
+            "auc_advantage_cross_fit": _rounded(roc_auc(chunks["advantage_cross_fit"].to_numpy(), success)),
+            "auc_value_s0_in_sample": _rounded(roc_auc(episodes["v0_in_sample"].to_numpy(),
+                                                       episodes["success"].to_numpy())),
+            "auc_value_s0_cross_fit": _rounded(roc_auc(episodes["v0_cross_fit"].to_numpy(),
+                                                       episodes["success"].to_numpy())),
+        }
+    return result
+
+
+def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str]) -> dict[str, dict]:
+    """Per task, from labels.parquet's critic-sourced rows and each episode's outcome: the labels
+    of successful and failed episodes' chunks, and the AUC of "positive" against success over the
+    chunks that were ranked (labelled positive or negative)."""
+    result = {}
+    rows = labels.filter(pl.col("source") == "critic").with_columns(
+        outcome=pl.col("episode_id").replace_strict(outcomes, default=None),
+        label=pl.col("label").fill_null("untrained"))
+    for task in sorted(rows["task"].unique().to_list()):
+        of = rows.filter(pl.col("task") == task)
+        counts = {outcome: {label: int(of.filter((pl.col("outcome") == outcome) & (pl.col("label") == label)).height)
+                            for label in ("positive", "negative", "null", "untrained")}
+                  for outcome in ("success", "failure")}
+        ranked = of.filter(pl.col("label").is_in(["positive", "negative"]))
+        result[task] = {"labels_by_outcome": counts, "auc_positive_label": _rounded(roc_auc(
+            (ranked["label"] == "positive").to_numpy(), (ranked["outcome"] == "success").to_numpy()))}
+    return result

@@ -1,0 +1,60 @@
+"""Label diagnostics on hand-computed synthetic sidecars."""
+
+import polars as pl
+import pytest
+
+from pave_core.diagnostics import advantage_diagnostics, label_diagnostics, outcome_variance, roc_auc
+
+
+def test_roc_auc_counts_ordered_pairs_and_half_ties():
+    # positives 0.9, 0.4; negatives 0.5, 0.1: pairs (0.9>0.5, 0.9>0.1, 0.4<0.5, 0.4>0.1) -> 3/4
+    assert roc_auc([0.9, 0.5, 0.4, 0.1], [True, False, True, False]) == pytest.approx(0.75)
+    # a tie between a positive and a negative counts one half: (1 + 0.5) / 2
+    assert roc_auc([0.3, 0.3, 0.9, 0.1], [True, False, True, False]) == pytest.approx(0.875)
+    assert roc_auc([1, 2, 3], [False, False, False]) is None
+    assert roc_auc([1, 2], [False, True]) == 1.0 and roc_auc([2, 1], [False, True]) == 0.0
+
+
+def test_outcome_variance():
+    assert outcome_variance(3, 4) == {"episodes": 4, "successes": 3, "success_rate": 0.75,
+                                      "outcome_variance": pytest.approx(0.1875)}
+    assert outcome_variance(0, 5)["outcome_variance"] == 0.0
+
+
+def _advantages():
+    """Two Lift episodes (s succeeds, f fails) of three steps, the last step ineligible, and one
+    Stack episode that failed (no variance)."""
+    rows = []
+    for episode, task, outcome, a_in, a_cf, v in [
+        ("s", "Lift", "success", [0.2, 0.1, 0.0], [0.3, -0.1, 0.0], [-0.3, -0.2, -0.1]),
+        ("f", "Lift", "failure", [0.15, 0.3, 0.0], [-0.2, -0.3, 0.0], [-0.4, -0.5, -0.6]),
+        ("g", "Stack", "failure", [0.0, 0.1, 0.0], [0.0, 0.1, 0.0], [-0.5, -0.5, -0.5]),
+    ]:
+        for t in range(3):
+            rows.append({"episode_id": episode, "task": task, "t": t, "outcome": outcome, "eligible": t < 2,
+                         "advantage_in_sample": a_in[t], "advantage_cross_fit": a_cf[t],
+                         "value_in_sample": v[t], "value_cross_fit": v[t] - 0.05})
+    return pl.DataFrame(rows)
+
+
+def test_advantage_diagnostics_per_task():
+    d = advantage_diagnostics(_advantages())
+    lift = d["Lift"]
+    assert (lift["episodes"], lift["successes"], lift["eligible_chunks"]) == (2, 1, 4)
+    # in-sample: success chunks 0.2, 0.1 vs failure 0.15, 0.3: pairs 0.2>0.15, 0.1<0.15, both < 0.3 -> 1/4
+    assert lift["auc_advantage_in_sample"] == 0.25
+    # cross-fit: 0.3, -0.1 vs -0.2, -0.3: 0.3 beats both, -0.1 beats both -> 1
+    assert lift["auc_advantage_cross_fit"] == 1.0
+    assert lift["auc_value_s0_cross_fit"] == 1.0  # V(s_0) -0.35 (success) above -0.45 (failure)
+    assert d["Stack"]["outcome_variance"] == 0.0 and d["Stack"]["auc_advantage_cross_fit"] is None
+
+
+def test_label_diagnostics_split_positives_by_outcome():
+    labels = pl.DataFrame({
+        "episode_id": ["s", "s", "s", "f", "f", "f", "demo"], "task": ["Lift"] * 7,
+        "label": ["positive", "negative", None, "positive", "negative", None, "positive"],
+        "source": ["critic"] * 6 + ["expert"]})
+    d = label_diagnostics(labels, {"s": "success", "f": "failure"})["Lift"]
+    assert d["labels_by_outcome"] == {"success": {"positive": 1, "negative": 1, "null": 0, "untrained": 1},
+                                      "failure": {"positive": 1, "negative": 1, "null": 0, "untrained": 1}}
+    assert d["auc_positive_label"] == 0.5  # one positive of each outcome: the labels say nothing
