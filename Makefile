@@ -28,8 +28,10 @@ $(INSTALLED): pyproject.toml
 
 install: $(INSTALLED)
 
-# The main job: the whole pipeline on the CPU default (params.yaml).
+# The main job: the whole pipeline on the CPU default (params.yaml), after its plan: the stages
+# that will run, where their outputs go and how long each takes (rates measured in docs/rates.json).
 run: install
+	pave-stage plan
 	dvc repro
 
 test: install

@@ -18,4 +18,5 @@ cd "$work"
 # run the copied code, so what DVC hashed is what runs, even while the checkout is being edited
 export PYTHONPATH="$work${PYTHONPATH:+:$PYTHONPATH}"
 [ -d .dvc ] || { dvc init -q --no-scm && dvc config core.analytics false && dvc config core.check_update false; }
+pave-stage plan --rates "$root/docs/rates.json"
 dvc repro

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import time
 from pathlib import Path
 
 import typer
 import yaml
 
 from stages.common import DATA_ROOT, StageError, artifact_dir, one_line_errors
+from stages.plan import dvc_stage, record_timing
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Run one PAVE pipeline stage (what dvc.yaml calls), or inspect artifacts.")
@@ -33,12 +36,21 @@ ROUND_STAGES = {
 }
 
 
+@contextlib.contextmanager
+def _timed(command: str, round: int = 0, blind: bool = False):
+    """Append the stage's wall time to data/timings.jsonl when it succeeds (the rates of `plan`)."""
+    start = time.perf_counter()
+    yield
+    record_timing(dvc_stage(command, round, blind), time.perf_counter() - start, DATA_ROOT)
+
+
 def _round_command(name: str, base: str | None, later: str, doc: str) -> None:
     def command(round: int = ROUND, params: Path = PARAMS) -> None:
         module = base if round == 0 else later
         if module is None:
             raise StageError(f"{name} --round 0: there is no round-0 {name}; rounds start at 1")
-        typer.echo(importlib.import_module(f"stages.{module}").run(round, params))
+        with _timed(name, round):
+            typer.echo(importlib.import_module(f"stages.{module}").run(round, params))
 
     command.__doc__ = doc
     app.command(name)(one_line_errors(command))
@@ -52,15 +64,16 @@ for _name, (_base, _later, _doc) in ROUND_STAGES.items():
 @one_line_errors
 def actor(round: int = ROUND, params: Path = PARAMS, blind: bool = BLIND) -> None:
     """Train an actor: round 0 the base on demos; round r from the base on demos + labelled pool."""
-    if round == 0:
-        from stages.actor import run
+    artifact_dir("actor", round, blind=blind)  # refuses --blind past round 0
+    with _timed("actor", round, blind):
+        if round == 0:
+            from stages.actor import run
 
-        typer.echo(run(0, params, blind=blind))
-    else:
-        from stages.evolve import run
+            typer.echo(run(0, params, blind=blind))
+        else:
+            from stages.evolve import run
 
-        artifact_dir("actor", round, blind=blind)  # refuses --blind past round 0
-        typer.echo(run(round, params))
+            typer.echo(run(round, params))
 
 
 @app.command()
@@ -77,7 +90,11 @@ def evaluate(round: int = ROUND, params: Path = PARAMS,
 
     if split not in (None, "dev", "heldout"):
         raise SplitIsolationError(f"--split {split}: evaluation reads dev or heldout states only")
-    typer.echo(run(round, params, manifest=manifest, blind=blind, split=split))
+    if manifest is not None or split is not None:  # side evaluations are no DVC stage: not timed
+        typer.echo(run(round, params, manifest=manifest, blind=blind, split=split))
+        return
+    with _timed("evaluate", round, blind):
+        typer.echo(run(round, params, blind=blind))
 
 
 @app.command()
@@ -86,7 +103,33 @@ def report(params: Path = PARAMS) -> None:
     """Write data/report/report.md and plots from the artifacts of rounds 0..rounds."""
     from stages.report import run
 
-    run(params)
+    with _timed("report"):
+        run(params)
+
+
+@app.command()
+@one_line_errors
+def plan(params: Path = PARAMS, rates: Path = typer.Option(Path("docs/rates.json"), help="measured rates")) -> None:
+    """Print the stages `dvc repro` will run, their outputs and time estimates (`make run` does first)."""
+    from pave_core.config import load_params
+    from stages.plan import Rates, render_plan, stages_to_run
+
+    typer.echo(render_plan(stages_to_run(), load_params(params), Rates.load(rates)))
+
+
+@app.command("rates")
+@one_line_errors
+def measure_rates(params: Path = PARAMS, out: Path = typer.Option(Path("docs/rates.json"), help="file to write")) -> None:
+    """Per-unit costs and episode lengths of the finished run in data/ (data/timings.jsonl), for `plan`."""
+    import json
+
+    from pave_core.artifacts import write_bytes_atomic
+    from pave_core.config import load_params
+    from stages.plan import calibrate
+
+    rates = calibrate(DATA_ROOT, load_params(params))
+    write_bytes_atomic(out, (json.dumps(rates, indent=2, sort_keys=True) + "\n").encode())
+    typer.echo(f"wrote {out} from {rates['stages_timed']} timed stages")
 
 
 @app.command("params")

@@ -130,17 +130,21 @@ def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tm
         return run
 
     first = workspace("rounds=2")
-    assert {"collect_demo", "blind_actor", "evaluate_blind", "robustness@2", "report"} <= _ran_stages(first.stdout)
+    ran = _ran_stages(first.stdout)
+    assert {"collect_demo", "blind_actor", "evaluate_blind", "robustness@2", "conditions@2", "report"} <= ran
+    # the plan printed first named exactly the stages that then ran
+    assert f"`dvc repro` will run {len(ran)} stages" in first.stdout
     report = (work / "data/report/report.md").read_text()
     assert "| 2 |" in report and "## Robustness suite" in report
     blind = json.loads((work / "data/blind/metrics.json").read_text())
     assert f"| blind control | " in report and f"`{blind['artifact'][:12]}` |" in report
     manifest = (work / "data/demo/manifest.parquet").read_bytes()
     lowered = workspace("rounds=1")
-    assert _ran_stages(lowered.stdout) == {"report"}
+    assert _ran_stages(lowered.stdout) == {"report"} and "`dvc repro` will run 1 stages" in lowered.stdout
     assert "Rounds: 1." in (work / "data/report/report.md").read_text()
     again = workspace("rounds=1")
     assert not _ran_stages(again.stdout) and "didn't change, skipping" in again.stdout
+    assert "Nothing to run" in again.stdout
     assert (work / "data/demo/manifest.parquet").read_bytes() == manifest
     for command in (["dvc", "metrics", "show"], ["dvc", "plots", "show", "--json"]):
         shown = subprocess.run(command, cwd=work, env=env, capture_output=True, text=True, timeout=300)

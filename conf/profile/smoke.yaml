@@ -8,8 +8,11 @@ sim:
   # steps), short enough that the untrained smoke actors fail fast.
   horizon: {Lift: 60, Stack: 100, PickPlaceCan: 220}
 
+# A handful of short episodes per stage: simulator workers in the stage's own process (a pool of
+# two would cost more to start than its episodes take).
 collect_demo:
   episodes_per_task: 2
+  workers: 1
 
 actor:
   steps: 40
@@ -24,6 +27,7 @@ evolve:
 evaluate:
   episodes_per_task: 1
   gifs_per_task: 1
+  workers: 1
 
 robustness:
   episodes_per_task: 1
@@ -34,11 +38,13 @@ report:
 
 collect_rollouts:
   episodes_per_task: 2
+  workers: 1
 
 critic:
   steps: 40
   # 6 rollouts: two folds of three episodes
   cross_fit_folds: 2
+  workers: 1
 
 conditions:
   episodes_per_task: 1

@@ -1,0 +1,218 @@
+"""What `dvc repro` is about to run and how long it will take, from rates measured on a real run.
+
+Every `pave-stage` stage command appends its wall time to data/timings.jsonl. `pave-stage rates`
+turns a finished run's timings and artifacts into per-unit costs (seconds per simulated step, per
+encoded anchor, per optimizer update, plus a fixed start-up cost per stage process) and mean episode
+lengths per task, written to docs/rates.json. `pave-stage plan` (what `make run` prints first) lists
+the stages DVC will run, each with its outputs and an estimate: start-up + work x rate, where the
+work comes from params.yaml (episodes x the measured mean length, capped at the task's horizon;
+updates; critics) and the rate from docs/rates.json.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import polars as pl
+
+from pave_core.artifacts import ARTIFACT_FILE, open_artifact
+from pave_core.config import Params
+from pave_core.episodes.manifest import MANIFEST_FILE
+from stages.common import StageError
+
+TIMINGS_FILE = "timings.jsonl"
+RATES_FILE = Path("docs/rates.json")
+# the unit of work of each kind of stage, and the episodes whose lengths it simulates
+COLLECTIONS = {"collect_demo": "demo", "collect": "rollout", "evaluate_base": "evaluation",
+               "evaluate_blind": "evaluation", "evaluate": "evaluation", "robustness_base": "evaluation",
+               "robustness": "evaluation", "conditions": "evaluation"}
+UNITS = {"demo": "expert step", "rollout": "rollout step", "evaluation": "evaluation step",
+         "encode": "encoded anchor", "actor": "actor update", "critic": "critic update", "fixed": "stage"}
+
+
+def dvc_stage(command: str, round: int, blind: bool = False) -> str:
+    """The dvc.yaml stage a `pave-stage COMMAND --round R [--blind]` call runs."""
+    if command == "report":
+        return "report"
+    if blind:
+        return {"actor": "blind_actor", "evaluate": "evaluate_blind"}[command]
+    if round == 0:
+        return {"collect": "collect_demo", "encode": "encode_demo", "actor": "base_actor", "pool": "pool_base",
+                "evaluate": "evaluate_base", "robustness": "robustness_base"}[command]
+    return f"{command}@{round}"
+
+
+def record_timing(stage: str, seconds: float, data_root: Path) -> None:
+    data_root.mkdir(parents=True, exist_ok=True)
+    with open(data_root / TIMINGS_FILE, "a") as log:
+        log.write(json.dumps({"stage": stage, "seconds": round(seconds, 2), "finished": time.time()}) + "\n")
+
+
+def _kind(stage: str) -> str:
+    base = stage.split("@")[0]
+    if base in COLLECTIONS:
+        return COLLECTIONS[base]
+    if base in ("encode_demo", "encode"):
+        return "encode"
+    if base in ("base_actor", "blind_actor", "actor"):
+        return "actor"
+    return "critic" if base == "critic" else "fixed"
+
+
+def _round_of(stage: str) -> int:
+    return int(stage.split("@")[1]) if "@" in stage else 0
+
+
+@dataclass(frozen=True)
+class Rates:
+    startup_s: float  # a stage process: interpreter, torch/transformers imports, DVC bookkeeping
+    per_unit_s: dict[str, float]  # kind -> seconds per unit of work
+    lengths: dict[str, dict[str, float]]  # episode kind -> task -> mean steps
+
+    @classmethod
+    def load(cls, path: Path = RATES_FILE) -> Rates | None:
+        """The measured rates, or None without a rates file (the plan then gives no estimates)."""
+        if not path.is_file():
+            return None
+        try:
+            raw = json.loads(path.read_text())
+            return cls(raw["startup_s"], raw["per_unit_s"], raw["lengths"])
+        except (json.JSONDecodeError, KeyError, TypeError) as err:
+            raise StageError(f"{path}: not a rates file written by `pave-stage rates` ({err})") from None
+
+
+def work(stage: str, params: Params, lengths: dict[str, dict[str, float]]) -> float:
+    """Units of work of a stage under ``params`` (see UNITS), before it runs."""
+    kind, sim = _kind(stage), params.sim
+
+    def steps(episode_kind: str, per_task: int) -> float:
+        # a task never measured: assume its episodes run to the horizon (failures dominate the cost)
+        return sum(per_task * min(lengths.get(episode_kind, {}).get(t, sim.task_horizon(t)), sim.task_horizon(t))
+                   for t in sim.tasks)
+
+    base = stage.split("@")[0]
+    if kind == "demo":
+        return steps("demo", params.collect_demo.episodes_per_task)
+    if kind == "rollout":
+        return steps("rollout", params.collect_rollouts.episodes_per_task)
+    if kind == "evaluation":
+        if base.startswith("robustness"):
+            return len(params.robustness.dimensions) * steps("evaluation", params.robustness.episodes_per_task)
+        if base == "conditions":
+            return 2 * steps("evaluation", params.conditions.episodes_per_task)
+        return steps("evaluation", params.evaluate.episodes_per_task)
+    if kind == "encode":
+        return (steps("demo", params.collect_demo.episodes_per_task) if base == "encode_demo"
+                else steps("rollout", params.collect_rollouts.episodes_per_task))
+    if kind == "actor":
+        return params.evolve.steps if base == "actor" else params.actor.steps
+    if kind == "critic":
+        critics = 1 + params.critic.cross_fit_folds
+        # critics train side by side: the wall time follows the critics per process
+        return params.critic.steps * -(-critics // params.critic.workers)
+    return 0.0
+
+
+def estimate(stage: str, params: Params, rates: Rates) -> float:
+    kind = _kind(stage)
+    return rates.startup_s + work(stage, params, rates.lengths) * rates.per_unit_s.get(kind, 0.0)
+
+
+def _collections(path: Path) -> list[Path]:
+    """Collection artifacts at or one level under ``path`` (robustness and conditions hold several)."""
+    if (path / ARTIFACT_FILE).is_file():
+        return [path] if open_artifact(path).kind == "collection" else []
+    return [p for p in sorted(path.glob("*")) if (p / ARTIFACT_FILE).is_file()
+            and open_artifact(p).kind == "collection"] if path.is_dir() else []
+
+
+def _manifests(stage: str, data_root: Path) -> list[pl.DataFrame]:
+    r, base = _round_of(stage), stage.split("@")[0]
+    where = {"collect_demo": ["demo"], "collect": [f"r{r}/rollouts"], "evaluate_base": ["r0/eval"],
+             "evaluate": [f"r{r}/eval"], "evaluate_blind": ["blind/eval"], "robustness_base": ["r0/robustness"],
+             "robustness": [f"r{r}/robustness"], "conditions": [f"r{r}/conditions"]}[base]
+    return [pl.read_parquet(c / MANIFEST_FILE) for w in where for c in _collections(data_root / w)]
+
+
+def measured_work(stage: str, params: Params, data_root: Path) -> float:
+    """Units of work a finished stage did, read from its artifacts."""
+    kind = _kind(stage)
+    if kind in ("demo", "rollout", "evaluation"):
+        return float(sum(m["length"].sum() for m in _manifests(stage, data_root)))
+    if kind == "encode":
+        rows = "r0" if stage == "encode_demo" else f"r{_round_of(stage)}"
+        return float(pl.read_parquet(data_root / rows / "features" / "frames.parquet").height)
+    return work(stage, params, {})  # updates and critics are what params say
+
+
+def calibrate(data_root: Path, params: Params) -> dict:
+    """Rates from a finished run's data/timings.jsonl (the last timing of each stage) and artifacts."""
+    timings = {}
+    for line in (data_root / TIMINGS_FILE).read_text().splitlines():
+        record = json.loads(line)
+        timings[record["stage"]] = record["seconds"]
+    fixed = [s for stage, s in timings.items() if _kind(stage) == "fixed" and stage != "report"]
+    startup = statistics.median(fixed) if fixed else 0.0
+    per_kind: dict[str, list[float]] = {}
+    for stage, seconds in timings.items():
+        kind = _kind(stage)
+        if kind != "fixed":
+            per_kind.setdefault(kind, []).append((max(seconds - startup, 0.0), measured_work(stage, params, data_root)))
+    per_unit = {kind: sum(s for s, _ in pairs) / max(sum(w for _, w in pairs), 1e-9) for kind, pairs in per_kind.items()}
+    lengths: dict[str, dict[str, float]] = {}
+    for stage in timings:
+        kind = _kind(stage)
+        if kind in ("demo", "rollout", "evaluation"):
+            for manifest in _manifests(stage, data_root):
+                for row in manifest.group_by("task").agg(pl.col("length").sum(), pl.len()).iter_rows(named=True):
+                    total = lengths.setdefault(kind, {}).setdefault(row["task"], [0, 0])
+                    total[0] += row["length"]
+                    total[1] += row["len"]
+    return {"startup_s": round(startup, 2), "per_unit_s": {k: round(v, 6) for k, v in sorted(per_unit.items())},
+            "units": {k: UNITS[k] for k in sorted(per_unit)},
+            "lengths": {k: {t: round(s / n, 1) for t, (s, n) in sorted(v.items())} for k, v in sorted(lengths.items())},
+            "stages_timed": len(timings)}
+
+
+def stages_to_run(repo_dir: Path = Path(".")) -> list[tuple[str, list[str]]]:
+    """(stage, outputs) of every stage `dvc repro` would run now, upstream first: the changed stages
+    and everything downstream of them."""
+    import networkx as nx
+    from dvc.repo import Repo
+
+    repo = Repo(str(repo_dir))
+    graph = repo.index.graph  # edges point from a stage to the stages it depends on
+    changed = {name.split(":")[-1] for name in repo.status()}
+    to_run = {s for s in graph if s.addressing in changed}
+    for stage in list(to_run):
+        to_run |= nx.ancestors(graph, stage)
+    # dependencies first, in the depth-first order `dvc repro` walks the graph in
+    return [(s.addressing, [str(o) for o in s.outs]) for s in nx.dfs_postorder_nodes(graph) if s in to_run]
+
+
+def render_plan(planned: list[tuple[str, list[str]]], params: Params, rates: Rates | None) -> str:
+    if not planned:
+        return "Nothing to run: every stage is up to date (data/report/report.md holds the last report)."
+    lines = [f"`dvc repro` will run {len(planned)} stages ({', '.join(params.sim.tasks)}, {params.rounds} rounds):", ""]
+    total = 0.0
+    for stage, outs in planned:
+        seconds = estimate(stage, params, rates) if rates else None
+        total += seconds or 0.0
+        shown = f"~{_duration(seconds)}" if seconds is not None else "?"
+        lines.append(f"  {stage:<18} {shown:>10}  -> {', '.join(outs)}")
+    lines.append("")
+    if rates:
+        lines.append(f"Estimated total: ~{_duration(total)} on a machine like the one {RATES_FILE} was measured on "
+                     "(2 CPU cores); the report ends up in data/report/report.md.")
+    else:
+        lines.append(f"No estimates: {RATES_FILE} is missing (`pave-stage rates` writes it after a run).")
+    return "\n".join(lines)
+
+
+def _duration(seconds: float) -> str:
+    minutes = round(seconds / 60)
+    return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{max(minutes, 1)} min"

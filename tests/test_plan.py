@@ -1,0 +1,54 @@
+"""`pave-stage plan`: which dvc.yaml stage a command runs, the work params imply, and rates
+measured from a run that give its stages' times back."""
+
+import json
+
+import pytest
+
+from pave_core.config import parse_params
+from stages import plan
+
+
+def test_dvc_stage_names():
+    assert [plan.dvc_stage("collect", 0), plan.dvc_stage("collect", 2), plan.dvc_stage("actor", 0, blind=True),
+            plan.dvc_stage("evaluate", 0), plan.dvc_stage("evaluate", 0, blind=True), plan.dvc_stage("report", 0),
+            plan.dvc_stage("conditions", 1)] == \
+        ["collect_demo", "collect@2", "blind_actor", "evaluate_base", "evaluate_blind", "report", "conditions@1"]
+
+
+def test_work_is_episodes_times_measured_lengths_capped_at_the_horizon():
+    params = parse_params({"sim": {"tasks": ["Lift", "Stack"], "horizon": {"Stack": 50}},
+                           "actor": {"curriculum_tasks": [], "curriculum_steps": 0}})
+    lengths = {"evaluation": {"Lift": 40.0, "Stack": 170.0}, "demo": {"Lift": 35.0}}
+    assert plan.work("evaluate@2", params, lengths) == 50 * 40 + 50 * 50  # Stack capped at its horizon 50
+    assert plan.work("conditions@1", params, lengths) == 2 * 20 * (40 + 50)
+    assert plan.work("robustness_base", params, lengths) == 7 * 10 * (40 + 50)
+    assert plan.work("collect_demo", params, lengths) == 50 * 35 + 50 * 50  # Stack unmeasured: its horizon
+    assert plan.work("base_actor", params, lengths) == 10000 and plan.work("actor@1", params, lengths) == 6000
+    assert plan.work("critic@1", params, lengths) == 1500 * 3  # 5 critics, 2 at a time
+    assert plan.work("pool@1", params, lengths) == 0
+
+
+def test_rates_measured_on_a_run_give_its_stage_times_back(tmp_path, monkeypatch):
+    params = parse_params({})
+    timings = {"pool_base": 8.0, "advantages@1": 10.0, "relabel@1": 9.0, "base_actor": 2009.0, "actor@1": 1209.0,
+               "evaluate_base": 509.0}
+    (tmp_path / plan.TIMINGS_FILE).write_text("".join(json.dumps({"stage": s, "seconds": t}) + "\n"
+                                                      for s, t in timings.items()))
+    monkeypatch.setattr(plan, "measured_work", lambda stage, params, root: {"evaluate_base": 25000.0}.get(
+        stage, plan.work(stage, params, {})))
+    monkeypatch.setattr(plan, "_manifests", lambda stage, root: [])
+    rates = plan.calibrate(tmp_path, params)
+    assert rates["startup_s"] == 9.0  # the median of the stages without work
+    assert rates["per_unit_s"] == {"actor": pytest.approx(0.2), "evaluation": pytest.approx(0.02)}
+    lengths = {"evaluation": {"Lift": 50.0, "Stack": 100.0, "PickPlaceCan": 350.0}}  # 50 episodes each: 25000
+    measured = plan.Rates(rates["startup_s"], rates["per_unit_s"], lengths)
+    assert plan.estimate("base_actor", params, measured) == pytest.approx(2009.0)
+    assert plan.estimate("evaluate_base", params, measured) == pytest.approx(509.0)
+
+
+def test_a_broken_rates_file_is_one_clear_error(tmp_path):
+    (tmp_path / "rates.json").write_text("{}")
+    with pytest.raises(plan.StageError, match="not a rates file written by `pave-stage rates`"):
+        plan.Rates.load(tmp_path / "rates.json")
+    assert plan.Rates.load(tmp_path / "none.json") is None
