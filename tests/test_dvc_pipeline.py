@@ -1,5 +1,6 @@
 """dvc.yaml agrees with the code: params = the sections each stage hashes; deps = the code it runs."""
 
+import ast
 import importlib
 import json
 import os
@@ -77,26 +78,70 @@ def test_stage_params_are_exactly_what_its_config_hash_reads(stage):
     assert sorted(_definition(stage).get("params", [])) == sorted(reads)
 
 
-IMPORTED_PROJECT_FILES = """
-import importlib, sys
-importlib.import_module(sys.argv[1])
-for name, module in sorted(sys.modules.items()):
-    if name.split(".")[0] in ("pave_core", "stages") and getattr(module, "__file__", None):
-        print(module.__file__)
-"""
+PROJECT_PACKAGES = ("pave_core", "stages")
+
+
+def _module_file(name: str) -> Path | None:
+    path = ROOT.joinpath(*name.split("."))
+    for candidate in (path.with_suffix(".py"), path / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _top_level_imports(path: Path) -> set[str]:
+    """Project modules a file imports when it is imported: statements at module level (also inside
+    top-level if/try blocks, not `if TYPE_CHECKING:`), not inside functions, where the slow
+    simulator imports wait."""
+    names, todo = set(), list(ast.parse(path.read_text()).body)
+    while todo:
+        node = todo.pop()
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            todo += node.orelse
+        elif isinstance(node, (ast.If, ast.Try)):
+            todo += node.body + node.orelse + getattr(node, "finalbody", []) + \
+                [n for handler in getattr(node, "handlers", []) for n in handler.body]
+        elif isinstance(node, ast.Import):
+            names |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module)
+            names |= {f"{node.module}.{alias.name}" for alias in node.names}
+    return {n for n in names if n.split(".")[0] in PROJECT_PACKAGES and _module_file(n)}
+
+
+def imported_project_files(module: str) -> set[str]:
+    """Every project file importing ``module`` executes: its imports' closure, parent packages included."""
+    seen, todo = set(), [module]
+    while todo:
+        name = todo.pop()
+        parts = name.split(".")
+        for i in range(1, len(parts) + 1):
+            parent = ".".join(parts[:i])
+            if parent not in seen and _module_file(parent):
+                seen.add(parent)
+                todo += sorted(_top_level_imports(_module_file(parent)))
+    return {_module_file(n).relative_to(ROOT).as_posix() for n in seen}
+
+
+def test_import_closure_matches_what_python_imports():
+    """The static closure above is what a fresh interpreter imports (checked once, for the stage
+    with the most project imports), so the deps test below can use it without 20 interpreters."""
+    script = ("import importlib, sys; importlib.import_module(sys.argv[1]); "
+              "print('\\n'.join(m.__file__ for n, m in sys.modules.items() "
+              "if n.split('.')[0] in ('pave_core', 'stages') and getattr(m, '__file__', None)))")
+    out = subprocess.run([sys.executable, "-c", script, "stages.report"], cwd=ROOT, capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert {Path(f).resolve().relative_to(ROOT).as_posix() for f in out} == imported_project_files("stages.report")
 
 
 @pytest.mark.parametrize("stage", sorted(STAGE_MODULES))
 def test_stage_deps_name_every_project_file_it_imports(stage):
     """Project code is imported at module level (robosuite and mujoco, the slow imports, are the
-    only lazy ones, inside pave_core/sim), so importing the stage module finds all of it."""
+    only lazy ones, inside pave_core/sim), so the import closure of the stage module finds all of it."""
     deps = _definition(stage)["deps"]
     for dep in deps:
         assert dep.startswith("data/") or (ROOT / dep).exists(), dep
-    out = subprocess.run([sys.executable, "-c", IMPORTED_PROJECT_FILES, STAGE_MODULES[stage]],
-                         cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
-    imported = {Path(f).resolve().relative_to(ROOT).as_posix() for f in out}
-    imported = {f for f in imported if not f.endswith("__init__.py")}
+    imported = {f for f in imported_project_files(STAGE_MODULES[stage]) if not f.endswith("__init__.py")}
     uncovered = [f for f in sorted(imported) if not any(f == d or f.startswith(d.rstrip("/") + "/") for d in deps)]
     assert not uncovered, f"{stage}: deps miss {uncovered}"
 
