@@ -33,6 +33,7 @@ import statistics
 import subprocess
 import sys
 from pathlib import Path
+from typing import Sequence
 
 import yaml
 
@@ -167,14 +168,22 @@ def _header(tasks: list[str], against: str | None) -> list[str]:
     return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
 
 
+def _variants(ablations: list[dict], tags: Sequence[str | None]):
+    """(ablation, tag, what the experiment column calls it) of every ablation under every tag."""
+    for ablation in ablations:
+        for tag in tags:
+            yield ablation, tag, f"{ablation['name']}-{tag}" if tag else ablation["name"]
+
+
 def tabulate(ablations: list[dict], runs: dict[str, dict], seeds: list[int], profile: str | None = None,
-             kinds: tuple[str, ...] = ("base", "last"), tag: str | None = None, against: str | None = None) -> str:
-    """Success rows of each ablation (``runs``: experiment name -> params, metrics and, for
-    ``against``, outcomes)."""
+             kinds: tuple[str, ...] = ("base", "last"), tags: Sequence[str | None] = (None,),
+             against: str | None = None) -> str:
+    """Success rows of each ablation under each tag (``runs``: experiment name -> params, metrics
+    and, for ``against``, outcomes)."""
     tasks = sorted({t for run in runs.values() for f, m in run["metrics"].items() if f.endswith("/metrics.json")
                     for t in m.get("success_rate", {})})
     lines = _header(tasks, against)
-    for ablation in ablations:
+    for ablation, tag, name in _variants(ablations, tags):
         runs_by_seed = {s: run for s in seeds if (run := runs.get(experiment_name(ablation, s, profile, tag)))}
         control = {s: run for s in seeds if against and against != "base"
                    and (run := runs.get(experiment_name({"name": against}, s, profile, tag)))}
@@ -184,7 +193,7 @@ def tabulate(ablations: list[dict], runs: dict[str, dict], seeds: list[int], pro
             if shown_as is None:  # "last" differs by experiment (-S rounds=N): show which rounds it was
                 rounds = sorted({evaluated_round(run["params"]) for run, _ in by_seed.values()})
                 shown_as = f"round{'s' if len(rounds) > 1 else ''} {', '.join(map(str, rounds))}" if rounds else "last"
-            cells = [f"{label}", f"{ablation['name']} ({shown_as})"]
+            cells = [f"{label}", f"{name} ({shown_as})"]
             if not by_seed:
                 lines.append("| " + " | ".join(cells + ["—"] * (3 + len(tasks) + bool(against))) + " |")
                 continue
@@ -214,12 +223,12 @@ def _pairs(by_seed: dict, control: dict, evaluated_round, against: str) -> list[
 
 
 def tabulate_conditions(ablations: list[dict], runs: dict[str, dict], seeds: list[int], profile: str | None = None,
-                        tag: str | None = None) -> str:
+                        tags: Sequence[str | None] = (None,)) -> str:
     """Table 8 rows: each evaluated round's actor under positive, null and negative on the same states,
     means over seeds and the paired differences clustered by seed."""
     lines = ["| experiment | round | seeds | positive % | null % | negative % | positive − null | positive − negative |",
              "|---|---|---|---|---|---|---|---|"]
-    for ablation in ablations:
+    for ablation, tag, name in _variants(ablations, tags):
         runs_by_seed = {s: run for s in seeds if (run := runs.get(experiment_name(ablation, s, profile, tag)))}
         rounds = sorted({int(f.split("/")[1][1:]) for run in runs_by_seed.values() for f in run["metrics"]
                          if f.endswith("/conditions.json")})
@@ -229,7 +238,7 @@ def tabulate_conditions(ablations: list[dict], runs: dict[str, dict], seeds: lis
                                    for run in by_seed.values()]) for c in ("positive", "null", "negative")}
             outcomes = {s: run["outcomes"].get(f"data/r{r}/condition_outcomes.json") for s, run in by_seed.items()}
             contrast = lambda other: _difference([(s, o["positive"], o[other]) for s, o in outcomes.items() if o])  # noqa: E731
-            lines.append(f"| {ablation['name']} | {r} | {', '.join(map(str, by_seed))} | {means['positive']} | "
+            lines.append(f"| {name} | {r} | {', '.join(map(str, by_seed))} | {means['positive']} | "
                          f"{means['null']} | {means['negative']} | {contrast('null')} | {contrast('negative')} |")
     return "\n".join(lines)
 
@@ -241,11 +250,11 @@ def _mean_of(values: list[float | None]) -> str:
 
 
 def tabulate_diagnostics(ablations: list[dict], runs: dict[str, dict], seeds: list[int], profile: str | None = None,
-                         tag: str | None = None) -> str:
+                         tags: Sequence[str | None] = (None,)) -> str:
     """Label diagnostics per round and task, means over seeds (data/r<R>/diagnostics.json)."""
     lines = ["| experiment | round | task | seeds | successful pooled episodes | AUC A in-sample | AUC A cross-fit | "
              "AUC V(s0) cross-fit | AUC positive label |", "|---|---|---|---|---|---|---|---|---|"]
-    for ablation in ablations:
+    for ablation, tag, name in _variants(ablations, tags):
         runs_by_seed = {s: run for s in seeds if (run := runs.get(experiment_name(ablation, s, profile, tag)))}
         files = sorted({f for run in runs_by_seed.values() for f in run["metrics"] if f.endswith("/diagnostics.json")})
         for file in files:
@@ -253,7 +262,7 @@ def tabulate_diagnostics(ablations: list[dict], runs: dict[str, dict], seeds: li
             for task in sorted({t for tasks in found.values() for t in tasks}):
                 rows = [tasks[task] for tasks in found.values() if task in tasks]
                 episodes = " / ".join(f"{d['successes']}/{d['episodes']}" for d in rows)
-                lines.append(f"| {ablation['name']} | {file.split('/')[1][1:]} | {task} | {', '.join(map(str, found))} | "
+                lines.append(f"| {name} | {file.split('/')[1][1:]} | {task} | {', '.join(map(str, found))} | "
                              f"{episodes} | " + " | ".join(_mean_of([d.get(k) for d in rows]) for k in (
                                  "auc_advantage_in_sample", "auc_advantage_cross_fit", "auc_value_s0_cross_fit",
                                  "auc_positive_label")) + " |")
@@ -275,7 +284,9 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
         p.add_argument("--profile", help="conf/profile/NAME.yaml under every experiment (e.g. lift)")
         p.add_argument("--only", nargs="+", metavar="NAME", help="only these ablations of the set")
-        p.add_argument("--tag", help="a word in every experiment name, for runs under other settings (e.g. rounds3)")
+        p.add_argument("--tag", nargs="+" if name != "queue" else None,
+                       help="a word in every experiment name, for runs under other settings (e.g. rounds3); "
+                            "snapshot and tabulate take several")
         p.add_argument("--split", choices=("heldout", "dev"), default="heldout",
                        help="dev: tuning runs, evaluated on the dev states and named NAME-dev-sN")
     queue, snapshot, table = (sub.choices[n] for n in ("queue", "snapshot", "tabulate"))
@@ -293,7 +304,6 @@ def main(argv: list[str] | None = None) -> int:
     table.add_argument("--block", help="the block of --write to replace")
     args = parser.parse_args(argv)
     ablations = load_ablations(args.set, args.only)
-    tag = split_tag(args.split, args.tag)
     if args.command == "queue":
         for command in queue_commands(ablations, args.seeds, args.target, args.profile, args.setting, args.tag,
                                       args.split):
@@ -301,10 +311,12 @@ def main(argv: list[str] | None = None) -> int:
             if not args.dry_run:
                 subprocess.run(command, check=True)
         return 0
+    tags = [split_tag(args.split, tag) for tag in (args.tag or [None])]
     if args.command == "snapshot":
         shown = subprocess.run(["dvc", "exp", "show", "--json"], check=True, capture_output=True, text=True).stdout
         runs = experiments(json.loads(shown))
-        names = [n for a in ablations for s in args.seeds if (n := experiment_name(a, s, args.profile, tag)) in runs]
+        names = [n for a, tag, _ in _variants(ablations, tags) for s in args.seeds
+                 if (n := experiment_name(a, s, args.profile, tag)) in runs]
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({"experiments": with_outcomes(runs, names)}, indent=1, sort_keys=True) + "\n")
         print(f"wrote {args.out}: {len(names)} experiments ({', '.join(names)})")
@@ -314,13 +326,13 @@ def main(argv: list[str] | None = None) -> int:
     runs = json.loads(args.source.read_text())["experiments"] if args.source else _live_runs()
     kinds = tuple(args.rows or ("base", "last"))
     if kinds == ("conditions",):
-        text = tabulate_conditions(ablations, runs, args.seeds, args.profile, tag)
+        text = tabulate_conditions(ablations, runs, args.seeds, args.profile, tags)
     elif kinds == ("diagnostics",):
-        text = tabulate_diagnostics(ablations, runs, args.seeds, args.profile, tag)
+        text = tabulate_diagnostics(ablations, runs, args.seeds, args.profile, tags)
     elif {"conditions", "diagnostics"} & set(kinds):
         parser.error("--rows conditions and --rows diagnostics make tables of their own")
     else:
-        text = tabulate(ablations, runs, args.seeds, args.profile, kinds, tag, args.against)
+        text = tabulate(ablations, runs, args.seeds, args.profile, kinds, tags, args.against)
     print(text)
     if args.write:
         write_block(args.write, args.block, ["python", "scripts/ablations.py", *(argv or sys.argv[1:])], text)

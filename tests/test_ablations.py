@@ -95,8 +95,11 @@ def test_a_tag_names_the_queued_experiments_and_the_table_reads_those():
     (rev,) = [rev for rev in _revs(shown) if rev.get("name") == "e-s1"]
     rev["name"] = "e-t-s1"
     entry = {"name": "e", "set": [], "rows": {"base": "base row"}}
-    assert ablations.tabulate([entry], _runs(shown), [1, 2], tag="t").splitlines()[2] == \
-        "| base row | e (base) | 1 | 10.0 | 10.0 | 10.0 [4, 21] |"
+    assert ablations.tabulate([entry], _runs(shown), [1, 2], tags=["t"]).splitlines()[2] == \
+        "| base row | e-t (base) | 1 | 10.0 | 10.0 | 10.0 [4, 21] |"
+    # several tags: one row each, the untagged e-s2 under None
+    rows = ablations.tabulate([entry], _runs(shown), [1, 2], tags=["t", None]).splitlines()[2:]
+    assert [row.split(" | ")[1] for row in rows] == ["e-t (base)", "e (base)"]
 
 
 def test_unknown_set_is_refused():

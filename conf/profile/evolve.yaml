@@ -2,12 +2,14 @@
 # Where value-guided evolution has something to select (issue: labels that carry signal): Lift
 # only, with a base actor that succeeds on part of the fresh states, so every round's rollouts mix
 # successes and failures; 48 rollouts per round to rank; each round's actor also tested under
-# positive, null and negative on all 50 evaluation states. How it was chosen (on dev): README.
+# positive, null and negative on all 50 evaluation states. Chosen on dev: with 5 / 10 / 25 / 100
+# demonstrations the base actor succeeded on 26 / 40 / 78 / 98% of 50 dev states
+# (docs/results.md, "The evolve regime, chosen on dev"); 10 leaves the most to select.
 sim:
   tasks: [Lift]
 
 collect_demo:
-  episodes_per_task: 25
+  episodes_per_task: 10
 
 actor:
   steps: 4000
@@ -19,6 +21,11 @@ evolve:
 
 collect_rollouts:
   episodes_per_task: 48
+
+critic:
+  # A round's pool is small (48 episodes, ~3,000 states in round 1): 1,000 updates at batch 64 are
+  # ~20 passes over it, at two thirds of the default's cost (not tuned).
+  steps: 1000
 
 conditions:
   episodes_per_task: 50
