@@ -32,7 +32,8 @@ def test_a_generated_block_is_what_its_command_writes(doc, name, tmp_path):
     command[command.index("--write") + 1] = str(copy)
     run = subprocess.run([sys.executable, *command[1:]], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
-    assert blocks(copy.read_text())[name] == original, f"{doc}: block {name} is not what `{' '.join(command)}` writes"
+    written = blocks(copy.read_text())[name].replace(f"--write {copy}", f"--write {doc}", 1)
+    assert written == original, f"{doc}: block {name} is not what its command writes"
 
 
 def test_block_round_trip(tmp_path):
