@@ -63,3 +63,37 @@ def test_finger_axis_angle():
     # Panda start pose (180 deg about x): still along y (as a line).
     ang = finger_axis_angle(np.array([1.0, 0.0, 0.0, 0.0]))
     assert np.isclose(abs(ang), np.pi / 2)
+
+
+class _Frozen:
+    """A policy that never moves: the rollout stalls from its first step."""
+
+    action_source, policy_version = "policy", "frozen"
+
+    def reset(self, observation, episode_seed, instruction):
+        pass
+
+    def act(self, observation):
+        return np.zeros(7, dtype=np.float32)
+
+    def reads_images_next(self):
+        return False
+
+
+def test_a_stalled_lift_rollout_is_finished_by_the_expert(lift_env, tmp_path):
+    """Simulated corrections on the real simulator: the shaped-reward progress of a frozen policy
+    stays flat, the expert takes over after correct_after steps, and finishes the task."""
+    from pave_core.collect import CollectSettings, EpisodeJob, _ExpertController, run_episode
+    from pave_core.episodes.mcap_episode import read_episode
+    from tests.fakes import FakeEnvSpec
+
+    lift_env.reset(1_000_000)
+    start = lift_env.progress()
+    assert 0.0 <= start < 0.5
+    settings = CollectSettings(env=FakeEnvSpec(image_size=64), horizons={"Lift": 90}, config_hash="c" * 64,
+                               correct_after=10)
+    meta = run_episode(lift_env, _Frozen(), EpisodeJob("Lift", 1_000_000, "evolution", 1), settings,
+                       tmp_path / "e.mcap", corrector=_ExpertController("Lift", "expert", "correction"))
+    sources = read_episode(tmp_path / "e.mcap").action_source
+    assert sources[:10] == ["policy"] * 10 and set(sources[10:]) == {"correction"}
+    assert meta.outcome == "success" and lift_env.progress() == pytest.approx(1.0)
