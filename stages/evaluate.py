@@ -101,12 +101,12 @@ def episode_outcomes(manifest: pl.DataFrame) -> dict[str, dict[str, int]]:
     return outcomes
 
 
-def write_metrics(evaluation: Artifact, out: Path, evaluate: EvaluateParams, condition: str | None = None) -> dict:
+def write_metrics(evaluation: Artifact, out: Path, evaluate: EvaluateParams) -> dict:
     """Success statistics of an evaluation, with its artifact hash and what it was measured under,
     as JSON at ``out`` (metrics*.json), and each episode's outcome beside it (outcomes*.json)."""
     manifest = read_manifest(evaluation, evaluate.split)
     metrics = {**success_metrics(manifest), "artifact": evaluation.hash, "split": evaluate.split,
-               "condition": condition or evaluate.condition, "execute_steps": evaluate.execute_steps}
+               "condition": evaluate.condition, "execute_steps": evaluate.execute_steps}
     write_bytes_atomic(out, (json.dumps(metrics, indent=2, sort_keys=True) + "\n").encode())
     write_bytes_atomic(out.with_name(out.name.replace("metrics", "outcomes", 1)),
                        (json.dumps(episode_outcomes(manifest), indent=2, sort_keys=True) + "\n").encode())

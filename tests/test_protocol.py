@@ -2,10 +2,12 @@
 evolution episodes; tuning (dev) never reads held-out ones; the split is in every id."""
 
 import ast
+import json
 from pathlib import Path
 
 import pytest
 
+from pave_core.artifacts import ArtifactWriter, open_artifact
 from pave_core.collect import CollectSettings, EpisodeJob, collect_to_artifact
 from pave_core.episodes.splits import SplitIsolationError, init_state_ids
 from stages import encode
@@ -48,3 +50,28 @@ def test_dev_evaluation_never_touches_held_out_states():
     dev = evaluation_jobs(["Lift", "Stack"], 50, 1, "dev")
     held_out = evaluation_jobs(["Lift", "Stack"], 50, 1, "heldout")
     assert {j.split for j in dev} == {"dev"} and not {j.init_state_id for j in dev} & {j.init_state_id for j in held_out}
+
+
+def test_evaluate_split_dev_writes_beside_the_dvc_outputs(tmp_path, monkeypatch):
+    """`pave-stage evaluate --split dev`: dev states only, into eval-dev/ with metrics-dev.json and
+    outcomes-dev.json that say so; the DVC outputs (eval/, metrics.json) are not written."""
+    from stages import evaluate
+
+    with ArtifactWriter(tmp_path / "data/r0/actor", kind="actor", stage="t", round=0, config_hash="a",
+                        policy_version="p") as out:
+        (out / "weights").write_text("x")
+
+    def rollouts(dest, round, actor, params, chash, jobs, **_):  # the fake simulator, not the actor
+        settings = CollectSettings(env=FakeEnvSpec(), horizons={t: 5 for t in params.sim.tasks}, config_hash=chash)
+        collect_to_artifact(dest, jobs, FakeControllerSpec(), settings, workers=1, stage="evaluate", round=round)
+        return open_artifact(dest)
+
+    monkeypatch.setattr(evaluate, "evaluation_rollouts", rollouts)
+    (tmp_path / "params.yaml").write_text("sim: {tasks: [Lift], horizon: {}}\nactor: {curriculum_tasks: [], "
+                                          "curriculum_steps: 0}\nevaluate: {episodes_per_task: 3}\n")
+    evaluate.run(0, tmp_path / "params.yaml", data_root=tmp_path / "data", split="dev")
+    metrics = json.loads((tmp_path / "data/r0/metrics-dev.json").read_text())
+    outcomes = json.loads((tmp_path / "data/r0/outcomes-dev.json").read_text())
+    assert metrics["split"] == "dev" and metrics["episodes"] == {"Lift": 3}
+    assert sorted(outcomes["Lift"]) == [str(s) for s in init_state_ids("dev", 3)]
+    assert not (tmp_path / "data/r0/metrics.json").exists() and not (tmp_path / "data/r0/eval").exists()
