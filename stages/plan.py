@@ -149,22 +149,34 @@ def measured_work(stage: str, params: Params, data_root: Path) -> float:
     return work(stage, params, {})  # updates and critics are what params say
 
 
+def stage_spans(records: list[dict]) -> dict[str, float]:
+    """Each stage's whole cost, from the end of the stage before it to its own end: the timed body
+    plus what the timer cannot see (interpreter start, imports, DVC's bookkeeping). A stage that
+    did not directly follow another (the first of a run) gets the median gap added."""
+    gaps = [b["finished"] - b["seconds"] - a["finished"] for a, b in zip(records, records[1:])]
+    contiguous = [g for g in gaps if 0 <= g < 120]
+    typical = statistics.median(contiguous) if contiguous else 0.0
+    spans = {}
+    for i, record in enumerate(records):
+        gap = gaps[i - 1] if i > 0 and 0 <= gaps[i - 1] < 120 else typical
+        spans[record["stage"]] = record["seconds"] + gap  # the last run of a stage wins
+    return spans
+
+
 def calibrate(data_root: Path, params: Params) -> dict:
-    """Rates from a finished run's data/timings.jsonl (the last timing of each stage) and artifacts."""
-    timings = {}
-    for line in (data_root / TIMINGS_FILE).read_text().splitlines():
-        record = json.loads(line)
-        timings[record["stage"]] = record["seconds"]
-    fixed = [s for stage, s in timings.items() if _kind(stage) == "fixed" and stage != "report"]
+    """Rates from a finished run's data/timings.jsonl and artifacts."""
+    records = [json.loads(line) for line in (data_root / TIMINGS_FILE).read_text().splitlines()]
+    spans = stage_spans(records)
+    fixed = [s for stage, s in spans.items() if _kind(stage) == "fixed" and stage != "report"]
     startup = statistics.median(fixed) if fixed else 0.0
-    per_kind: dict[str, list[float]] = {}
-    for stage, seconds in timings.items():
+    per_kind: dict[str, list[tuple[float, float]]] = {}
+    for stage, seconds in spans.items():
         kind = _kind(stage)
         if kind != "fixed":
             per_kind.setdefault(kind, []).append((max(seconds - startup, 0.0), measured_work(stage, params, data_root)))
     per_unit = {kind: sum(s for s, _ in pairs) / max(sum(w for _, w in pairs), 1e-9) for kind, pairs in per_kind.items()}
-    lengths: dict[str, dict[str, float]] = {}
-    for stage in timings:
+    lengths: dict[str, dict[str, list[int]]] = {}
+    for stage in spans:
         kind = _kind(stage)
         if kind in ("demo", "rollout", "evaluation"):
             for manifest in _manifests(stage, data_root):
@@ -175,7 +187,7 @@ def calibrate(data_root: Path, params: Params) -> dict:
     return {"startup_s": round(startup, 2), "per_unit_s": {k: round(v, 6) for k, v in sorted(per_unit.items())},
             "units": {k: UNITS[k] for k in sorted(per_unit)},
             "lengths": {k: {t: round(s / n, 1) for t, (s, n) in sorted(v.items())} for k, v in sorted(lengths.items())},
-            "stages_timed": len(timings)}
+            "stages_timed": len(spans)}
 
 
 def stages_to_run(repo_dir: Path = Path(".")) -> list[tuple[str, list[str]]]:

@@ -29,12 +29,23 @@ def test_work_is_episodes_times_measured_lengths_capped_at_the_horizon():
     assert plan.work("pool@1", params, lengths) == 0
 
 
+def test_a_stage_span_adds_the_untimed_gap_before_it():
+    records = [{"stage": "a", "seconds": 10.0, "finished": 110.0}, {"stage": "b", "seconds": 5.0, "finished": 118.0},
+               {"stage": "c", "seconds": 20.0, "finished": 5000.0}]
+    # b started at 113, 3 s after a ended; c follows no stage (a new run): the median gap, 3 s
+    assert plan.stage_spans(records) == {"a": 13.0, "b": 8.0, "c": 23.0}
+
+
 def test_rates_measured_on_a_run_give_its_stage_times_back(tmp_path, monkeypatch):
     params = parse_params({})
-    timings = {"pool_base": 8.0, "advantages@1": 10.0, "relabel@1": 9.0, "base_actor": 2009.0, "actor@1": 1209.0,
-               "evaluate_base": 509.0}
-    (tmp_path / plan.TIMINGS_FILE).write_text("".join(json.dumps({"stage": s, "seconds": t}) + "\n"
-                                                      for s, t in timings.items()))
+    # stage -> timed seconds; every stage starts 1 s after the previous one ended
+    timings = {"pool_base": 7.0, "advantages@1": 9.0, "relabel@1": 8.0, "base_actor": 2008.0, "actor@1": 1208.0,
+               "evaluate_base": 508.0}
+    finished, records = 0.0, []
+    for stage, seconds in timings.items():
+        finished += 1.0 + seconds
+        records.append(json.dumps({"stage": stage, "seconds": seconds, "finished": finished}) + "\n")
+    (tmp_path / plan.TIMINGS_FILE).write_text("".join(records))
     monkeypatch.setattr(plan, "measured_work", lambda stage, params, root: {"evaluate_base": 25000.0}.get(
         stage, plan.work(stage, params, {})))
     monkeypatch.setattr(plan, "_manifests", lambda stage, root: [])

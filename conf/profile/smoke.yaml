@@ -4,14 +4,17 @@
 rounds: 1
 
 sim:
-  # Long enough for the scripted experts (longest of 50 demos: Lift 39, Stack 84, PickPlaceCan 213
-  # steps), short enough that the untrained smoke actors fail fast.
-  horizon: {Lift: 60, Stack: 100, PickPlaceCan: 220}
+  # Two tasks (task balance, the curriculum and per-task labels still have something to do) whose
+  # episodes are short; PickPlaceCan's cost several times a Lift episode's.
+  tasks: [Lift, Stack]
+  # Long enough for the scripted experts on the smoke's demo states (Lift 34, Stack 77 steps),
+  # short enough that the untrained smoke actors fail fast.
+  horizon: {Lift: 50, Stack: 90}
 
 # A handful of short episodes per stage: simulator workers in the stage's own process (a pool of
 # two would cost more to start than its episodes take).
 collect_demo:
-  episodes_per_task: 2
+  episodes_per_task: 1
   workers: 1
 
 actor:
@@ -31,18 +34,18 @@ evaluate:
 
 robustness:
   episodes_per_task: 1
-  dimensions: [camera, sensor_noise]
+  dimensions: [camera]
 
 report:
   latency_calls: 5
 
 collect_rollouts:
-  episodes_per_task: 2
+  episodes_per_task: 1
   workers: 1
 
 critic:
-  steps: 40
-  # 6 rollouts: two folds of three episodes
+  steps: 20
+  # 3 rollouts per round: two folds
   cross_fit_folds: 2
   workers: 1
 
