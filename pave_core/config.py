@@ -66,6 +66,28 @@ def _check_task(name: str) -> None:
     get_task(name)  # its UnknownTaskError is a ValueError, so pydantic reports it under the key
 
 
+class RuntimeParams(_Section):
+    device: str = Field(default="auto", pattern=r"^(auto|cpu|cuda(:[0-9]+)?)$", description=(
+        "Where encode, actor and critic training and the policy's act (rollouts, evaluation) run: "
+        "auto (CUDA when torch sees a GPU, else the CPU), cpu, cuda or cuda:N. The config hash covers "
+        "the device type auto resolves to (CUDA kernels give other bytes than the CPU's), not its index."))
+    precision: Literal["fp32", "bf16"] = Field(default="fp32", description=(
+        "bf16: forward passes under bfloat16 autocast (the paper preset on CUDA); weights, optimizer "
+        "state and losses stay fp32. fp32 keeps the CPU default's bytes."))
+
+
+class ClusterParams(_Section):
+    backend: Literal["local", "ray"] = Field(default="local", description=(
+        "Where episodes (collect, evaluate, robustness, conditions) run: local worker processes, or "
+        "Ray tasks, one per episode. The episodes and manifest are byte-identical either way."))
+    address: str | None = Field(default=None, description=(
+        "Ray cluster to join (\"auto\": the one `ray start` made on this machine, \"ray://host:10001\": "
+        "a remote head); None starts a local Ray instance with the stage's `workers` CPUs."))
+    max_retries: int = Field(default=2, ge=0, le=100, description=(
+        "Ray re-runs of an episode whose worker died; after them it is recorded censored (no step, "
+        "never trained on) and the stage completes."))
+
+
 class CollectDemoParams(_Section):
     episodes_per_task: int = Field(default=50, ge=1, le=100_000, description="Scripted demos per task.")
     workers: int = Field(default=2, ge=1, le=64, description="Simulator worker processes.")
@@ -107,6 +129,9 @@ class CriticParams(_Section):
     seed: int = 0
     workers: int = Field(default=2, ge=1, le=64, description=(
         "Processes training the in-sample and cross-fit critics side by side (the same bytes)."))
+    processes: int = Field(default=1, ge=1, le=1024, description=(
+        "Data-parallel (DDP) processes training each critic, one critic after another (workers is then "
+        "unused): the same global batch split over them. >1 launches them with torchrun's launcher."))
 
 
 class AdvantageParams(_Section):
@@ -216,6 +241,16 @@ class ActorParams(_Section):
         "machine's core count; more trains faster where the cores are free (nothing else runs beside "
         "an actor stage in `dvc repro`), with bytes that differ from a 1-thread run's. Keep 1 when "
         "experiments run side by side (`dvc queue start -j N`)."))
+    processes: int = Field(default=1, ge=1, le=1024, description=(
+        "Data-parallel (DDP) training processes (base and rounds): each computes its share of every "
+        "batch_size batch, gradients are averaged, rank 0 writes the artifact. >1 launches them on this "
+        "machine with torchrun's launcher; under your own torchrun (several machines), its world size."))
+
+    @model_validator(mode="after")
+    def _batch_splits(self) -> "ActorParams":
+        if self.batch_size % self.processes:
+            raise ValueError(f"batch_size ({self.batch_size}) must be a multiple of processes ({self.processes})")
+        return self
 
     @field_validator("curriculum_tasks")
     @classmethod
@@ -292,6 +327,8 @@ class Params(_Section):
     round_ids: dict[str, RoundLink] | None = Field(
         default=None, description="Derived from rounds by the Hydra resolver; checked, never edited.")
     sim: SimParams = SimParams()
+    runtime: RuntimeParams = RuntimeParams()
+    cluster: ClusterParams = ClusterParams()
     collect_demo: CollectDemoParams = CollectDemoParams()
     model: ModelParams = ModelParams()
     targets: TargetParams = TargetParams()

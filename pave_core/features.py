@@ -36,6 +36,7 @@ from pave_core.episodes.mcap_episode import Episode, read_episode
 from pave_core.models.config import EncoderConfig
 from pave_core.models.encoder import FrozenVisualEncoder
 from pave_core.models.seeding import seeded
+from pave_core.runtime import CPU, Runtime
 from pave_core.targets import paired_target_table
 
 FEATURES_FILE = "features.safetensors"
@@ -64,7 +65,7 @@ def build_encoder(cfg: EncoderConfig, init_seed: int) -> FrozenVisualEncoder:
 
 
 def save_encoder(encoder: FrozenVisualEncoder, path: Path) -> None:
-    save_file({k: v.contiguous() for k, v in encoder.state_dict().items()}, path)
+    save_file({k: v.cpu().contiguous() for k, v in encoder.state_dict().items()}, path)
 
 
 def load_encoder(cfg: EncoderConfig, path: Path) -> FrozenVisualEncoder:
@@ -97,9 +98,13 @@ def shift_frames(frames: torch.Tensor, pixels: int, generator: torch.Generator) 
     return frames[torch.arange(batch)[:, None, None], rows[:, :, None], cols[:, None, :]]
 
 
-def _batched(function, inputs: Sequence[torch.Tensor], batch_size: int) -> torch.Tensor:
+def _batched(function, inputs: Sequence[torch.Tensor], batch_size: int, runtime: Runtime) -> torch.Tensor:
+    """``function`` over ``batch_size`` rows at a time on ``runtime``'s device; float16 on the CPU."""
     total = inputs[0].shape[0]
-    outputs = [function(*(x[i:i + batch_size] for x in inputs)) for i in range(0, total, batch_size)]
+    outputs = []
+    for i in range(0, total, batch_size):
+        with runtime.autocast():
+            outputs.append(function(*(x[i:i + batch_size].to(runtime.device) for x in inputs)).float().cpu())
     return torch.cat(outputs).to(torch.float16) if outputs else torch.empty(0, dtype=torch.float16)
 
 
@@ -116,17 +121,17 @@ class _Accumulator:
 
 def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset: int,
                     fractions: Sequence[float], batch_size: int, shift_copies: int, shift_pixels: int,
-                    acc: _Accumulator) -> None:
+                    acc: _Accumulator, runtime: Runtime) -> None:
     meta, length = episode.meta, episode.meta.length
     views = [torch.from_numpy(episode.images[v]) for v in ("global", "wrist")]
     anchors = torch.arange(length)
-    current = _batched(encoder.encode_current, [views[0][anchors], views[1][anchors]], batch_size)
+    current = _batched(encoder.encode_current, [views[0][anchors], views[1][anchors]], batch_size, runtime)
     if shift_copies:
         # seeded by the episode, so a re-encode gives the same bytes whatever else is encoded
         generator = torch.Generator().manual_seed(zlib.crc32(meta.episode_id.encode()))
         acc.shifted.append(torch.stack([
             _batched(encoder.encode_current, [shift_frames(v[anchors], shift_pixels, generator) for v in views],
-                     batch_size) for _ in range(shift_copies)], dim=1))
+                     batch_size, runtime) for _ in range(shift_copies)], dim=1))
 
     segments = observation_segments(episode)
     table = paired_target_table(segments, delta=local_offset, fractions=fractions)
@@ -135,7 +140,7 @@ def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset
     horizons = table["horizon"][keep]
     pair_t, pair_h = torch.from_numpy(t[valid]), torch.from_numpy(target_t[valid])
     targets = _batched(lambda g0, w0, g1, w1: encoder.encode_pair((g0, w0), (g1, w1)),
-                       [views[0][pair_t], views[1][pair_t], views[0][pair_h], views[1][pair_h]], batch_size)
+                       [views[0][pair_t], views[1][pair_t], views[0][pair_h], views[1][pair_h]], batch_size, runtime)
 
     target_row = np.full(len(t), -1, dtype=np.int64)
     target_row[valid] = acc.num_targets + np.arange(int(valid.sum()))
@@ -160,9 +165,11 @@ def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset
 @torch.no_grad()
 def encode_collection(collection: Artifact, rows: Sequence[dict], encoder: FrozenVisualEncoder,
                       out_dir: Path, *, local_offset: int, fractions: Sequence[float],
-                      batch_size: int, shift_copies: int = 0, shift_pixels: int = 4) -> dict[str, int]:
+                      batch_size: int, shift_copies: int = 0, shift_pixels: int = 4,
+                      runtime: Runtime = CPU) -> dict[str, int]:
     """Write the features of ``rows`` (manifest rows of ``collection``) into ``out_dir``, with
-    ``shift_copies`` randomly shifted encodings of every anchor (see ``shift_frames``).
+    ``shift_copies`` randomly shifted encodings of every anchor (see ``shift_frames``). ``encoder``
+    runs on ``runtime``'s device (where it must be) and precision.
 
     Censored episodes are skipped (never trained on); episodes without a step have no anchor.
     """
@@ -173,7 +180,7 @@ def encode_collection(collection: Artifact, rows: Sequence[dict], encoder: Froze
         path = episode_file(collection, row)
         episode = read_episode(path)
         episode.require_every_image(path)
-        _encode_episode(episode, encoder, local_offset, fractions, batch_size, shift_copies, shift_pixels, acc)
+        _encode_episode(episode, encoder, local_offset, fractions, batch_size, shift_copies, shift_pixels, acc, runtime)
     d_v, n_v = encoder.cfg.hidden_size, encoder.cfg.num_visual_tokens
     empty = torch.empty(0, n_v, d_v, dtype=torch.float16)
     tensors = {"current": torch.cat(acc.current) if acc.current else empty,

@@ -21,15 +21,18 @@ from pave_core.models.actor import CONFIG_FILE, WEIGHTS_FILE, WorldActionActor, 
 from pave_core.models.config import ActorConfig
 from pave_core.models.tokenizer import Condition, load_tokenizer, tokenize_prompts
 from pave_core.normalizer import NORMALIZER_FILE, Normalizer
+from pave_core.runtime import CPU, Runtime
 
 _OFFLINE_PREFIXES = ("local_predictor.", "mh_predictor.")
 
 
 class Policy:
     def __init__(self, actor: WorldActionActor, tokenizer, normalizer: Normalizer,
-                 condition: Condition, seed: int, offline_only_parameters: int) -> None:
-        self.actor, self.tokenizer, self.normalizer = actor.eval(), tokenizer, normalizer
+                 condition: Condition, seed: int, offline_only_parameters: int, runtime: Runtime = CPU) -> None:
+        self.runtime = runtime
+        self.actor, self.tokenizer, self.normalizer = actor.to(runtime.device).eval(), tokenizer, normalizer
         self.condition = condition
+        # a CPU generator on every device: the same seed gives the same noise on a GPU
         self.generator = torch.Generator().manual_seed(seed)
         with torch.no_grad():  # fixed weights and Euler grid: computed once, not once per chunk
             self._time_conditions = euler_time_conditions(actor.action_expert, actor.config.num_flow_steps)
@@ -40,7 +43,8 @@ class Policy:
 
     def _prompt(self, instruction: str) -> tuple[torch.Tensor, torch.Tensor]:
         if instruction not in self._prompts:
-            self._prompts[instruction] = tokenize_prompts(self.tokenizer, [instruction], [self.condition])
+            self._prompts[instruction] = tuple(t.to(self.runtime.device) for t in
+                                               tokenize_prompts(self.tokenizer, [instruction], [self.condition]))
         return self._prompts[instruction]
 
     @torch.inference_mode()  # ~7% faster than no_grad at batch 1; outputs leave as numpy
@@ -50,15 +54,20 @@ class Policy:
         proprio = (np.asarray(observation.proprio, np.float32) - n.proprio_mean) / n.proprio_std
         config = self.actor.config
         noise = torch.randn((1, config.chunk_size, config.action_dim), generator=self.generator)
-        chunk = self.actor.act(torch.from_numpy(np.ascontiguousarray(observation.agentview))[None],
-                               torch.from_numpy(np.ascontiguousarray(observation.wrist))[None],
-                               torch.from_numpy(proprio)[None], *self._prompt(instruction), noise=noise,
-                               time_conditions=self._time_conditions)
-        return np.clip(chunk[0].numpy() * n.action_std + n.action_mean, -1.0, 1.0)
+        device = self.runtime.device
+        with self.runtime.autocast():
+            chunk = self.actor.act(torch.from_numpy(np.ascontiguousarray(observation.agentview))[None].to(device),
+                                   torch.from_numpy(np.ascontiguousarray(observation.wrist))[None].to(device),
+                                   torch.from_numpy(proprio)[None].to(device), *self._prompt(instruction),
+                                   noise=noise.to(device), time_conditions=self._time_conditions)
+        return np.clip(chunk[0].float().cpu().numpy() * n.action_std + n.action_mean, -1.0, 1.0)
 
 
-def load_policy(actor_dir: Path | str, condition: Condition = "positive", seed: int = 0) -> Policy:
-    """The deployable actor of ``actor_dir`` with a fixed condition; ``seed`` seeds flow noise."""
+def load_policy(actor_dir: Path | str, condition: Condition = "positive", seed: int = 0, device: str = "cpu",
+                precision: str = "fp32") -> Policy:
+    """The deployable actor of ``actor_dir`` with a fixed condition; ``seed`` seeds flow noise.
+    ``device`` (auto, cpu, cuda, cuda:N) and ``precision`` (fp32, bf16) are runtime.device and
+    runtime.precision's values."""
     actor_dir = Path(actor_dir)
     saved = ActorConfig.model_validate_json((actor_dir / CONFIG_FILE).read_text())
     # weights 0 = branches not built: the deployed module has no predictor at all
@@ -73,7 +82,7 @@ def load_policy(actor_dir: Path | str, condition: Condition = "positive", seed: 
                 state[key] = weights.get_tensor(key)
     actor.load_state_dict(state, strict=True)
     return Policy(actor, load_tokenizer(actor_dir), Normalizer.load(actor_dir / NORMALIZER_FILE),
-                  condition, seed, offline)
+                  condition, seed, offline, Runtime.of(device, precision))
 
 
 @dataclass(frozen=True)
@@ -86,9 +95,13 @@ class PolicySpec:
     execute_steps: int = 8
     condition: Condition = "positive"
     seed: int = 0
+    device: str = "cpu"  # runtime.device and runtime.precision, resolved in each worker
+    precision: str = "fp32"
+    action_source = "policy"
 
     def build(self, task: str) -> "PolicyController":
-        return PolicyController(load_policy(self.actor_dir, self.condition), self.execute_steps,
+        return PolicyController(load_policy(self.actor_dir, self.condition, device=self.device,
+                                            precision=self.precision), self.execute_steps,
                                 self.policy_version, self.seed)
 
 

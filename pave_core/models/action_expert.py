@@ -20,16 +20,18 @@ def flow_interpolate(actions: Tensor, noise: Tensor, tau: Tensor) -> tuple[Tenso
     return (1.0 - t) * noise + t * actions, actions - noise
 
 
-def flow_matching_loss(pred_velocity: Tensor, target_velocity: Tensor, action_mask: Tensor) -> Tensor:
+def flow_matching_loss(pred_velocity: Tensor, target_velocity: Tensor, action_mask: Tensor,
+                       total: Tensor | None = None) -> Tensor:
     """Paper eq. 3: sum(m^a * ||u_theta - (a - eps)||_2^2) / sum(m^a).
 
     The squared norm is taken per action step, so the 7 action dims are summed (as eq. 3 writes
     it, not averaged) and the result is normalised by the number of valid steps; action_mask is
-    (B, H). A batch with no valid step gives 0 rather than NaN.
+    (B, H). A batch with no valid step gives 0 rather than NaN. ``total`` replaces sum(m^a) when
+    this batch is a data-parallel shard of a global one (the global batch's sum).
     """
     per_step = (pred_velocity - target_velocity).pow(2).sum(dim=-1)
     mask = action_mask.to(per_step.dtype)
-    return (per_step * mask).sum() / mask.sum().clamp(min=1.0)
+    return (per_step * mask).sum() / (mask.sum() if total is None else total).clamp(min=1.0)
 
 
 # Per block (shift, scale, gate) x (self-attention, MLP), then the output layer's (shift, scale).

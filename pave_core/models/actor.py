@@ -40,6 +40,15 @@ class ActorBatch(TypedDict):
     local_mask: NotRequired[Tensor]  # (B,) m^delta
     mh_targets: NotRequired[Tensor]  # (B, K, N_v, d_v) Y_{t,k}; if lambda_mh > 0
     mh_mask: NotRequired[Tensor]  # (B, K) m_{t,k}
+    # Flow noise eps and time tau drawn by the caller (absent: drawn here from torch's RNG).
+    noise: NotRequired[Tensor]  # (B, H, A)
+    tau: NotRequired[Tensor]  # (B,)
+    # A data-parallel rank's batch is a shard of a global one: each loss is normalised by the sum of
+    # its mask over the global batch (absent: over this batch), so the ranks' gradients add up to
+    # the global batch's (pave_core/distributed.py).
+    action_total: NotRequired[Tensor]
+    local_total: NotRequired[Tensor]
+    mh_total: NotRequired[Tensor]
 
 
 def actor_loss(fm: Tensor, local: Tensor, mh: Tensor, lambda_local: float, lambda_mh: float) -> Tensor:
@@ -80,20 +89,23 @@ class WorldActionActor(nn.Module):
         # their content (endpoint replicas, non-finite values) from leaking into valid steps.
         action_mask = batch["action_mask"]
         actions = torch.where(action_mask.bool().unsqueeze(-1), batch["actions"], 0.0)
-        noise = torch.randn_like(actions)
-        tau = torch.rand(actions.shape[0], device=actions.device, dtype=actions.dtype)
+        noise = batch["noise"] if "noise" in batch else torch.randn_like(actions)
+        tau = batch["tau"] if "tau" in batch else torch.rand(actions.shape[0], device=actions.device,
+                                                             dtype=actions.dtype)
         x_tau, target_velocity = flow_interpolate(actions, noise, tau)
         # Only M_t and q_t condition the action expert; predicted transition targets never do.
         velocity = self.action_expert(x_tau, tau, placeholders, batch["proprio"])
-        fm = flow_matching_loss(velocity, target_velocity, action_mask)
+        fm = flow_matching_loss(velocity, target_velocity, action_mask, batch.get("action_total"))
         zero = fm.new_zeros(())
         local = (
-            masked_cosine_loss(self.local_predictor(visual), batch["local_targets"], batch["local_mask"])
+            masked_cosine_loss(self.local_predictor(visual), batch["local_targets"], batch["local_mask"],
+                               batch.get("local_total"))
             if self.local_predictor is not None
             else zero
         )
         mh = (
-            masked_cosine_loss(self.mh_predictor(visual), batch["mh_targets"], batch["mh_mask"])
+            masked_cosine_loss(self.mh_predictor(visual), batch["mh_targets"], batch["mh_mask"],
+                               batch.get("mh_total"))
             if self.mh_predictor is not None
             else zero
         )
@@ -166,7 +178,7 @@ def save_actor(actor: WorldActionActor, directory: str | Path) -> None:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     (directory / CONFIG_FILE).write_text(actor.config.model_dump_json(indent=2))
-    state = {name: tensor.detach().contiguous() for name, tensor in actor.state_dict().items()}
+    state = {name: tensor.detach().cpu().contiguous() for name, tensor in actor.state_dict().items()}
     save_file(state, directory / WEIGHTS_FILE)
 
 

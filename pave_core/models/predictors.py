@@ -11,15 +11,16 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 
-def masked_cosine_loss(pred: Tensor, target: Tensor, pair_mask: Tensor) -> Tensor:
+def masked_cosine_loss(pred: Tensor, target: Tensor, pair_mask: Tensor, total: Tensor | None = None) -> Tensor:
     """Paper eqs. 6 and 11: sum(m * [1 - cos(Y_hat, Y)]) / sum(m).
 
     cos is token-wise and averaged over the N_v tokens of a pair; pred/target are (..., N_v, d_v)
     and pair_mask has the leading shape (B,) for eq. 6 or (B, K) for eq. 11. No valid pair -> 0.
+    ``total`` replaces sum(m) for a data-parallel shard (the global batch's sum).
     """
     per_pair = (1.0 - F.cosine_similarity(pred, target, dim=-1)).mean(dim=-1)
     mask = pair_mask.to(per_pair.dtype)
-    return (per_pair * mask).sum() / mask.sum().clamp(min=1.0)
+    return (per_pair * mask).sum() / (mask.sum() if total is None else total).clamp(min=1.0)
 
 
 def _token_mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:

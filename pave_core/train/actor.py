@@ -25,12 +25,14 @@ import torch
 from safetensors.torch import load_file
 from tqdm import tqdm
 
+from pave_core.distributed import SINGLE, World, data_parallel, sum_over_ranks
 from pave_core.features import Features
 from pave_core.models.actor import WEIGHTS_FILE, ActorBatch, WorldActionActor, parameter_counts, save_actor
 from pave_core.models.config import ActorConfig
 from pave_core.models.seeding import ActorSeeds
 from pave_core.models.tokenizer import build_word_tokenizer, load_tokenizer, tokenize_prompts
 from pave_core.normalizer import NORMALIZER_FILE, ActionScaling, Normalizer
+from pave_core.runtime import CPU, Runtime
 from pave_core.sim.tasks import TASKS
 from pave_core.targets import LOCAL_HORIZON, horizon_label
 
@@ -227,43 +229,78 @@ def _learning_rate(step: int, base: float, warmup: int, total: int) -> float:
     return base * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
-def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_dir: Path, *, steps: int,
+class _ActorLoss(torch.nn.Module):
+    """eq. 12 as a module's forward, where DDP hooks its gradient all-reduce in."""
+
+    def __init__(self, actor: WorldActionActor) -> None:
+        super().__init__()
+        self.actor = actor
+
+    def forward(self, batch: ActorBatch) -> dict[str, torch.Tensor]:
+        return self.actor.forward_train(batch)
+
+
+def rank_batch(batch: ActorBatch, world: World, device: torch.device) -> ActorBatch:
+    """The rows of a global batch that ``world``'s rank computes, on ``device``; a shard carries
+    the global batch's mask sums, so its losses add up over the ranks to the global batch's."""
+    if world.size > 1:
+        totals = {f"{name}_total": batch[f"{name}_mask"].sum() for name in ("action", "local", "mh")
+                  if f"{name}_mask" in batch}
+        rows = world.shard(len(batch["actions"]))
+        batch = {**{key: value[rows] for key, value in batch.items()}, **totals}
+    return {key: value.to(device) for key, value in batch.items()}
+
+
+def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_dir: Path | None, *, steps: int,
                 batch_size: int, lr: float, weight_decay: float, warmup_steps: int, label_dropout: float,
                 seed: int, log_every: int, init_seed: int = 0, init_from: Path | None = None,
-                curriculum_tasks: Sequence[str] = (), curriculum_steps: int = 0) -> list[dict]:
-    """Train and save an actor into ``out_dir``; returns the training log rows.
+                curriculum_tasks: Sequence[str] = (), curriculum_steps: int = 0, runtime: Runtime = CPU,
+                world: World = SINGLE) -> list[dict]:
+    """Train and save an actor into ``out_dir`` (None: train only, a data-parallel rank other than
+    0); returns the training log rows.
 
     Frozen parts are drawn from ``init_seed`` (model.init_seed), trainable parts, batches, label
     dropout and flow noise from ``seed`` (actor.seed). The first ``curriculum_steps`` updates sample
-    only anchors of ``curriculum_tasks``."""
+    only anchors of ``curriculum_tasks``. The model runs on ``runtime``'s device and precision; in a
+    data-parallel ``world`` each rank computes its share of every batch_size batch."""
     actor = WorldActionActor(config, load_pretrained=init_from is None, seeds=ActorSeeds(init_seed, seed))
-    torch.manual_seed(seed)  # flow noise and time of forward_train
+    torch.manual_seed(seed)  # flow noise and time
     if init_from is not None:  # later rounds restart from the base actor (sec. 3.3)
         actor.load_state_dict(load_file(init_from / WEIGHTS_FILE), strict=True)
     # the encoder that made the cached features is the one the deployed actor must run
     actor.encoder.load_state_dict(load_file(encoder_file), strict=True)
-    actor.train()
+    actor.to(runtime.device).train()
     tokenizer = make_tokenizer(config)
     parameters = actor.trainable_parameters()
     optimizer = torch.optim.AdamW(parameters, lr=lr, weight_decay=weight_decay)
+    loss_of = data_parallel(_ActorLoss(actor), world, runtime.device)
     generator = torch.Generator().manual_seed(seed)
     first_phase = curriculum_weights(data, curriculum_tasks) if curriculum_steps > 0 else data.sample_weight
     log = []
-    bar = tqdm(range(steps), desc="actor", unit="step", dynamic_ncols=True)
+    bar = tqdm(range(steps), desc="actor", unit="step", dynamic_ncols=True, disable=not world.writes)
     for step in bar:
         for group in optimizer.param_groups:
             group["lr"] = _learning_rate(step, lr, warmup_steps, steps)
         weight = first_phase if step < curriculum_steps else data.sample_weight
         idx = torch.multinomial(weight, batch_size, replacement=True, generator=generator)
-        losses = actor.forward_train(make_batch(data, idx, tokenizer, config, generator, label_dropout))
+        batch = make_batch(data, idx, tokenizer, config, generator, label_dropout)
+        # drawn on the CPU for the whole global batch, whatever the device and the rank
+        batch["noise"] = torch.randn(batch["actions"].shape)
+        batch["tau"] = torch.rand(batch_size)
+        with runtime.autocast():
+            losses = loss_of(rank_batch(batch, world, runtime.device))
         optimizer.zero_grad(set_to_none=True)
-        losses["loss"].backward()
+        # DDP averages the ranks' gradients; each rank's loss is its share of the global sum
+        (losses["loss"] * world.size).backward()
         torch.nn.utils.clip_grad_norm_(parameters, 1.0)
         optimizer.step()
         if step % log_every == 0 or step == steps - 1:
+            losses = sum_over_ranks(losses, world)
             row = {"step": step, **{k: v.item() for k, v in losses.items()}, "lr": optimizer.param_groups[0]["lr"]}
             log.append(row)
             bar.set_postfix(loss=f"{row['loss']:.3f}", fm=f"{row['fm']:.3f}")
+    if out_dir is None:
+        return log
     actor.eval()
     save_actor(actor, out_dir)
     tokenizer.save_pretrained(str(out_dir))

@@ -20,9 +20,11 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from pave_core.distributed import SINGLE, World, data_parallel, sum_over_ranks
 from pave_core.models.actor import WorldActionActor
 from pave_core.models.critic import CriticConfig, ValueCritic
 from pave_core.models.tokenizer import tokenize_prompts
+from pave_core.runtime import CPU, Runtime
 from pave_core.values import distributional_value_loss, episode_rewards, normalized_return, returns_to_go, two_hot
 
 
@@ -32,9 +34,10 @@ CALIBRATION_FILE = "calibration.json"
 
 @torch.no_grad()
 def frozen_state_tokens(actor: WorldActionActor, tokenizer, current: torch.Tensor, instructions: Sequence[str],
-                        batch_size: int = 256) -> torch.Tensor:
+                        batch_size: int = 256, runtime: Runtime = CPU) -> torch.Tensor:
     """(F, N_v, d_v) cached E(o_t) -> (F, N_v + 1, d_l) frozen backbone states of s_t = (o_t, l): the
-    visual positions, then the instruction's last token (``WorldActionBackbone.state_tokens``)."""
+    visual positions, then the instruction's last token (``WorldActionBackbone.state_tokens``).
+    ``actor`` lives on ``runtime``'s device; the states come back to the CPU."""
     actor.eval()
     out = []
     with actor.backbone.qwen.disable_adapter():
@@ -42,7 +45,10 @@ def frozen_state_tokens(actor: WorldActionActor, tokenizer, current: torch.Tenso
                           dynamic_ncols=True):
             ids, mask = tokenize_prompts(tokenizer, instructions[start:start + batch_size],
                                          ["null"] * len(instructions[start:start + batch_size]))
-            out.append(actor.backbone.state_tokens(current[start:start + batch_size].float(), ids, mask).half())
+            with runtime.autocast():
+                states = actor.backbone.state_tokens(current[start:start + batch_size].float().to(runtime.device),
+                                                     ids.to(runtime.device), mask.to(runtime.device))
+            out.append(states.half().cpu())
     return torch.cat(out)
 
 
@@ -60,35 +66,47 @@ def value_targets(episode_ids: Sequence[str], t: np.ndarray, length: np.ndarray,
 
 
 def _loss(critic: ValueCritic, outputs: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """The batch mean of eq. 14 (or of the squared error); ``y`` on the CPU, outputs anywhere."""
     if critic.cfg.kind == "distributional":
-        target = torch.from_numpy(two_hot(y.numpy(), critic.supports.numpy())).float()
-        return distributional_value_loss(outputs, target)
-    return torch.nn.functional.mse_loss(outputs[:, 0], y.float())
+        target = torch.from_numpy(two_hot(y.numpy(), critic.supports.cpu().numpy())).float()
+        return distributional_value_loss(outputs, target.to(outputs.device))
+    return torch.nn.functional.mse_loss(outputs[:, 0], y.float().to(outputs.device))
 
 
 def train_critic(cfg: CriticConfig, states: torch.Tensor, proprio: torch.Tensor, y: np.ndarray, *,
-                 steps: int, batch_size: int, lr: float, seed: int, desc: str = "critic") -> tuple[ValueCritic, list[dict]]:
+                 steps: int, batch_size: int, lr: float, seed: int, desc: str = "critic", runtime: Runtime = CPU,
+                 world: World = SINGLE) -> tuple[ValueCritic, list[dict]]:
+    """A fresh critic on ``runtime``'s device; in a data-parallel ``world`` every rank draws the
+    global batch and computes its equal share, so DDP's gradient average is the global batch mean's."""
     torch.manual_seed(seed)
-    critic = ValueCritic(cfg, states.shape[-1], proprio.shape[-1])
+    critic = ValueCritic(cfg, states.shape[-1], proprio.shape[-1]).to(runtime.device)
     optimizer = torch.optim.AdamW(critic.parameters(), lr=lr, weight_decay=0.01)
+    model = data_parallel(critic, world, runtime.device)
     generator = torch.Generator().manual_seed(seed)
     targets = torch.from_numpy(y)
     log = []
-    for step in tqdm(range(steps), desc=desc, unit="step", dynamic_ncols=True):
-        idx = torch.randint(len(states), (batch_size,), generator=generator)
-        loss = _loss(critic, critic(states[idx].float(), proprio[idx]), targets[idx])
+    for step in tqdm(range(steps), desc=desc, unit="step", dynamic_ncols=True, disable=not world.writes):
+        idx = torch.randint(len(states), (batch_size,), generator=generator)[world.shard(batch_size)]
+        with runtime.autocast():
+            outputs = model(states[idx].float().to(runtime.device), proprio[idx].to(runtime.device))
+        loss = _loss(critic, outputs.float(), targets[idx])
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
         if step % 50 == 0 or step == steps - 1:
-            log.append({"step": step, "loss": loss.item()})
+            log.append({"step": step, "loss": sum_over_ranks({"loss": loss}, world)["loss"].item() / world.size})
     return critic.eval(), log
 
 
 @torch.no_grad()
-def predict_values(critic: ValueCritic, states: torch.Tensor, proprio: torch.Tensor, batch_size: int = 512) -> np.ndarray:
-    values = [critic.value(critic(states[i:i + batch_size].float(), proprio[i:i + batch_size]))
-              for i in range(0, len(states), batch_size)]
+def predict_values(critic: ValueCritic, states: torch.Tensor, proprio: torch.Tensor, batch_size: int = 512,
+                   runtime: Runtime = CPU) -> np.ndarray:
+    values = []
+    for i in range(0, len(states), batch_size):
+        with runtime.autocast():
+            outputs = critic(states[i:i + batch_size].float().to(runtime.device),
+                             proprio[i:i + batch_size].to(runtime.device))
+        values.append(critic.value(outputs.float()).cpu())
     return torch.cat(values).double().numpy()
 
 
@@ -119,9 +137,10 @@ def _train_job(job: tuple) -> tuple[ValueCritic, list[dict]]:
 
 def score_pool(cfg: CriticConfig, states: torch.Tensor, proprio_raw: np.ndarray, y: np.ndarray,
                episode_ids: Sequence[str], *, folds: int, steps: int, batch_size: int, lr: float,
-               seed: int, workers: int = 1) -> PoolScores:
+               seed: int, workers: int = 1, runtime: Runtime = CPU, world: World = SINGLE) -> PoolScores:
     """Train the in-sample critic and the ``folds`` cross-fit critics (``workers`` processes at a
-    time; each critic's bytes do not depend on where it trained) and score every anchor with both."""
+    time; each critic's bytes do not depend on where it trained) and score every anchor with both.
+    In a data-parallel ``world`` the critics train one after another, each over every rank."""
     mean, std = proprio_raw.mean(0), np.maximum(proprio_raw.std(0), 1e-3)
     proprio = torch.from_numpy((proprio_raw - mean) / std).float()
     fold = episode_folds(episode_ids, folds)
@@ -131,9 +150,9 @@ def score_pool(cfg: CriticConfig, states: torch.Tensor, proprio_raw: np.ndarray,
                          f"the pool has {len(set(episode_ids))}")
     jobs = [(cfg, states[torch.from_numpy(rows)], proprio[torch.from_numpy(rows)], y[rows],
              {"steps": steps, "batch_size": batch_size, "lr": lr, "seed": seed + k,
-              "desc": "critic" if k == 0 else f"critic fold {k - 1}"})
+              "desc": "critic" if k == 0 else f"critic fold {k - 1}", "runtime": runtime, "world": world})
             for k, rows in enumerate(subsets)]
-    if workers > 1:
+    if workers > 1 and world.size == 1:
         with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
             trained = pool.map(_train_job, jobs, chunksize=1)
     else:
@@ -142,10 +161,11 @@ def score_pool(cfg: CriticConfig, states: torch.Tensor, proprio_raw: np.ndarray,
     cross_fit = np.full(len(y), np.nan)
     for k in range(folds):
         held = np.flatnonzero(fold == k)
-        cross_fit[held] = predict_values(critics[k + 1], states[torch.from_numpy(held)], proprio[torch.from_numpy(held)])
+        cross_fit[held] = predict_values(critics[k + 1], states[torch.from_numpy(held)], proprio[torch.from_numpy(held)],
+                                         runtime=runtime)
     log = [{**row, "fold": k - 1} for k, (_, rows) in enumerate(trained) for row in rows]
-    return PoolScores(in_sample=predict_values(critics[0], states, proprio), cross_fit=cross_fit, fold=fold,
-                      critics=critics, log=log)
+    return PoolScores(in_sample=predict_values(critics[0], states, proprio, runtime=runtime), cross_fit=cross_fit,
+                      fold=fold, critics=critics, log=log)
 
 
 def calibration_table(values: np.ndarray, y: np.ndarray, bins: int) -> list[dict]:
