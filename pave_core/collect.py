@@ -7,6 +7,11 @@ destination (outside any DVC output, which DVC deletes before a rerun); a rerun 
 re-reads them, keeps those that are complete and made with the same config hash, and collects the
 rest. Only when every job is done is the artifact assembled (hard links, no copy) and renamed
 into place.
+
+Backends: local worker processes (``backend`` None), or Ray tasks, one per episode
+(pave_core/ray_backend.py), whose workers send each finished episode back as bytes, so they need
+no file system shared with the driver. An episode whose Ray worker died on every retry is recorded
+``censored`` with no step (kept in the manifest, never trained on) and the collection completes.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,11 +28,13 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from pave_core.artifacts import Artifact, ArtifactWriter, sha256_file, sha256_json
+from pave_core.artifacts import Artifact, ArtifactWriter, sha256_file, sha256_json, write_bytes_atomic
 from pave_core.episodes.manifest import MANIFEST_FILE, write_manifest
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, EpisodeMeta, EpisodeWriter, read_episode
+from pave_core.ray_backend import RayBackend, TaskLost, ray_map
 from pave_core.sim.env import make_env
 from pave_core.sim.experts import make_expert
+from pave_core.sim.tasks import get_task
 
 EPISODES_DIR = "episodes"
 CORRECTION_POLICY_VERSION = "expert"  # the scripted expert that corrects stalled rollouts
@@ -63,6 +71,7 @@ class ControllerSpec(Protocol):
     """A picklable recipe for a controller, built once per task inside each worker."""
 
     policy_version: str
+    action_source: str  # what its controller's is
 
     def build(self, task: str) -> Controller: ...
 
@@ -87,6 +96,7 @@ class _ExpertController:
 @dataclass(frozen=True)
 class ExpertSpec:
     policy_version: str = "expert"
+    action_source = "expert"
 
     def build(self, task: str) -> Controller:
         return _ExpertController(task, self.policy_version)
@@ -252,6 +262,38 @@ def _run_job(job: EpisodeJob) -> EpisodeMeta:
     return _WORKER(job)
 
 
+_RAY_STAGING: tempfile.TemporaryDirectory | None = None
+
+
+def _ray_episode(spec: ControllerSpec, settings: CollectSettings, job: EpisodeJob) -> tuple[EpisodeMeta, bytes]:
+    """One episode as a Ray task. The worker process keeps its simulator and controller between
+    tasks (rebuilt when the task or the collection changes), like a local worker; the episode is
+    written to its own temp dir and returned as bytes."""
+    global _RAY_STAGING
+    if _WORKER is None or (_WORKER.spec, _WORKER.settings) != (spec, settings):
+        if _WORKER is not None:
+            _WORKER.close()
+        _RAY_STAGING = _RAY_STAGING or tempfile.TemporaryDirectory(prefix="pave-episodes-")
+        _init_worker(spec, settings, Path(_RAY_STAGING.name))
+    meta = _run_job(job)
+    path = Path(_RAY_STAGING.name) / EPISODES_DIR / f"{job.episode_id}.mcap"
+    data = path.read_bytes()
+    path.unlink()
+    return meta, data
+
+
+def _lost_episode(job: EpisodeJob, spec: ControllerSpec, settings: CollectSettings, path: Path) -> EpisodeMeta:
+    """The record of an episode whose worker died on every try: censored, no step, the task's own
+    instruction (a perturbed one died with the simulator that drew it)."""
+    meta = EpisodeMeta(
+        episode_id=job.episode_id, task=job.task, instruction=get_task(job.task).instruction,
+        init_state_id=job.init_state_id, split=job.split, round=job.round, policy_version=spec.policy_version,
+        action_source=spec.action_source, outcome="censored", length=0, config_hash=settings.config_hash,
+        image_size=settings.env.image_size)
+    EpisodeWriter(path).finish(meta)
+    return meta
+
+
 def staging_dir(dest: Path, config_hash: str, inputs: Sequence[Artifact] = ()) -> Path:
     """Where a collection's finished episodes wait: keyed by its params and its input artifacts
     (the actor rolled out), so a rerun after the actor changed never reuses the old actor's episodes."""
@@ -284,9 +326,11 @@ def collect(
     workers: int,
     on_episode: Callable[[EpisodeMeta], None] | None = None,
     desc: str = "collect",
+    backend: RayBackend | None = None,
 ) -> list[EpisodeMeta]:
-    """Collect every job not already finished in ``staging``; returns the metas of all jobs. The
-    progress bar (``desc``) counts episodes and shows successes, simulator steps/s and its ETA."""
+    """Collect every job not already finished in ``staging`` in ``workers`` local processes, or as
+    Ray tasks (``backend``); returns the metas of all jobs. The progress bar (``desc``) counts
+    episodes and shows successes, simulator steps/s and its ETA."""
     jobs = sorted(jobs, key=lambda j: (j.task, j.init_state_id))  # a worker stays on one task
     done: dict[str, EpisodeMeta] = {}
     for job in jobs:
@@ -310,7 +354,18 @@ def collect(
             on_episode(meta)
 
     try:
-        if workers == 1 or len(todo) <= 1:
+        if backend is not None:
+            for index, result in ray_map(_ray_episode, [(spec, settings, job) for job in todo], backend):
+                path = staging / EPISODES_DIR / f"{todo[index].episode_id}.mcap"
+                if isinstance(result, TaskLost):
+                    bar.write(f"{todo[index].episode_id}: recorded censored, its worker died "
+                              f"{backend.max_retries + 1} times ({result.reason})")
+                    record(_lost_episode(todo[index], spec, settings, path))
+                else:
+                    meta, data = result
+                    write_bytes_atomic(path, data)
+                    record(meta)
+        elif workers == 1 or len(todo) <= 1:
             _init_worker(spec, settings, staging)
             try:
                 for job in todo:
@@ -339,14 +394,17 @@ def collect_to_artifact(
     inputs: Sequence[Artifact] = (),
     on_episode: Callable[[EpisodeMeta], None] | None = None,
     desc: str = "collect",
+    backend: RayBackend | None = None,
+    extra: dict | None = None,
 ) -> Path:
-    """Collect ``jobs`` (resuming from staging) and publish ``dest`` = episodes/ + manifest.parquet."""
+    """Collect ``jobs`` (resuming from staging) and publish ``dest`` = episodes/ + manifest.parquet;
+    ``extra``: more ARTIFACT.json fields (the runtime a policy acted on)."""
     staging = staging_dir(dest, settings.config_hash, inputs)
-    metas = collect(jobs, spec, settings, staging, workers, on_episode, desc)
+    metas = collect(jobs, spec, settings, staging, workers, on_episode, desc, backend)
     rows = []
     with ArtifactWriter(dest, kind="collection", stage=stage, round=round,
                         config_hash=settings.config_hash, inputs=inputs,
-                        policy_version=spec.policy_version) as tmp:
+                        policy_version=spec.policy_version, extra=extra) as tmp:
         (tmp / EPISODES_DIR).mkdir()
         for meta in metas:
             name = f"{EPISODES_DIR}/{meta.episode_id}.mcap"

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -15,7 +18,9 @@ from pave_core.sim.tasks import get_task
 
 class FakeEnv:
     """Succeeds after ``3 + init_state_id % 4`` steps, unless ``init_state_id`` is in ``never``;
-    returns a NaN observation at step ``nan_at`` for ids in ``nan_ids``."""
+    returns a NaN observation at step ``nan_at`` for ids in ``nan_ids``. At step 2 the worker process
+    kills itself, as a crashed simulator worker dies: every time for ids in ``die_ids``, on the first
+    try only for ids in ``die_once_ids`` (a file in ``marker_dir`` records the try)."""
 
     def __init__(self, spec: "FakeEnvSpec", task: str) -> None:
         self.spec, self.instruction = spec, get_task(task).instruction
@@ -39,6 +44,11 @@ class FakeEnv:
     def step(self, action: np.ndarray, render: bool = True) -> StepResult:
         time.sleep(self.spec.step_seconds)
         self.t += 1
+        if self.t == 2 and self.state in self.spec.die_ids | self.spec.die_once_ids:
+            marker = Path(self.spec.marker_dir or ".") / f"died-{self.state}"
+            if self.state in self.spec.die_ids or not marker.exists():
+                marker.touch()
+                os.kill(os.getpid(), signal.SIGKILL)
         success = self.state not in self.spec.never and self.t >= 3 + self.state % 4
         return StepResult(self._observation(render), float(success), success)
 
@@ -57,6 +67,9 @@ class FakeEnvSpec:
     never: frozenset = frozenset()
     nan_ids: frozenset = frozenset()
     nan_at: int = 2
+    die_ids: frozenset = frozenset()
+    die_once_ids: frozenset = frozenset()
+    marker_dir: str | None = None
 
     def build(self, task: str) -> FakeEnv:
         return FakeEnv(self, task)

@@ -254,11 +254,13 @@ def read_episode(path: Path | str) -> Episode:
     except Exception as err:  # mcap, protobuf, zstd and json all raise their own types
         raise CorruptEpisodeError(f"{path}: unreadable MCAP ({type(err).__name__}: {err})") from None
 
-    length = meta.length
+    length, observations = meta.length, meta.length + 1
+    if meta.outcome == "censored" and length == 0 and not json_rows["/proprio"]:
+        observations, image_steps = 0, []  # lost with its worker before it observed anything (collect.py)
     counts = {**{t: len(images[v]) for v, t in CAMERA_TOPICS.items()},
               **{t: len(rows) for t, rows in json_rows.items()}}
-    expected = {**{t: len(image_steps) for t in CAMERA_TOPICS.values()}, "/proprio": length + 1,
-                "/objects": length + 1, "/action": length, "/reward": length}
+    expected = {**{t: len(image_steps) for t in CAMERA_TOPICS.values()}, "/proprio": observations,
+                "/objects": observations, "/action": length, "/reward": length}
     for topic, count in counts.items():
         if count != expected[topic]:
             raise CorruptEpisodeError(f"{path}: {topic} has {count} messages, expected {expected[topic]}")
@@ -271,7 +273,7 @@ def read_episode(path: Path | str) -> Episode:
         meta=meta,
         images={view: np.stack(frames) if frames else np.empty((0, meta.image_size, meta.image_size, 3), np.uint8)
                 for view, frames in images.items()},
-        proprio=np.array([p["eef_pos"] + p["eef_quat"] + p["gripper_qpos"] for p in proprio], np.float32),
+        proprio=np.array([p["eef_pos"] + p["eef_quat"] + p["gripper_qpos"] for p in proprio], np.float32).reshape(-1, 9),
         object_pos=np.array([o["object_pos"] for o in json_rows["/objects"]], np.float32),
         actions=np.array([a["action"] for a in actions], np.float32).reshape(length, 7),
         action_source=[a["action_source"] for a in actions],
