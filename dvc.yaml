@@ -12,13 +12,17 @@ stages:
       - stages/collect.py
       - stages/common.py
       - pave_core/collect.py
+      - pave_core/ray_backend.py
       - pave_core/artifacts.py
       - pave_core/config.py
+      - pave_core/runtime.py
+      - pave_core/distributed.py
       - pave_core/episodes
       - pave_core/sim
     params:
       - sim
       - collect_demo
+      - cluster
     outs:
       - data/demo
 
@@ -34,11 +38,14 @@ stages:
       - pave_core/sim/tasks.py
       - pave_core/artifacts.py
       - pave_core/config.py
+      - pave_core/runtime.py
+      - pave_core/distributed.py
       - pave_core/episodes
     params:
       - model
       - targets
       - encode
+      - runtime
     outs:
       - data/r0/features
 
@@ -56,10 +63,13 @@ stages:
       - pave_core/sim/tasks.py
       - pave_core/artifacts.py
       - pave_core/config.py
+      - pave_core/runtime.py
+      - pave_core/distributed.py
       - pave_core/episodes
     params:
       - model
       - actor
+      - runtime
     outs:
       - data/r0/actor
 
@@ -75,6 +85,8 @@ stages:
       - pave_core/sim/tasks.py
       - pave_core/artifacts.py
       - pave_core/config.py
+      - pave_core/runtime.py
+      - pave_core/distributed.py
       - pave_core/episodes
     outs:
       - data/r0/pool
@@ -91,14 +103,19 @@ stages:
       - pave_core/policy.py
       - pave_core/normalizer.py
       - pave_core/collect.py
+      - pave_core/ray_backend.py
       - pave_core/models
       - pave_core/sim
       - pave_core/artifacts.py
       - pave_core/config.py
+      - pave_core/runtime.py
+      - pave_core/distributed.py
       - pave_core/episodes
     params:
       - sim
       - evaluate
+      - runtime
+      - cluster
     outs:
       - data/r0/eval
       - data/r0/media
@@ -129,10 +146,13 @@ stages:
       - pave_core/sim/tasks.py
       - pave_core/artifacts.py
       - pave_core/config.py
+      - pave_core/runtime.py
+      - pave_core/distributed.py
       - pave_core/episodes
     params:
       - model
       - actor
+      - runtime
     outs:
       - data/blind/actor
 
@@ -148,14 +168,19 @@ stages:
       - pave_core/policy.py
       - pave_core/normalizer.py
       - pave_core/collect.py
+      - pave_core/ray_backend.py
       - pave_core/models
       - pave_core/sim
       - pave_core/artifacts.py
       - pave_core/config.py
+      - pave_core/runtime.py
+      - pave_core/distributed.py
       - pave_core/episodes
     params:
       - sim
       - evaluate
+      - runtime
+      - cluster
     outs:
       - data/blind/eval
       - data/blind/media
@@ -178,15 +203,20 @@ stages:
       - pave_core/policy.py
       - pave_core/normalizer.py
       - pave_core/collect.py
+      - pave_core/ray_backend.py
       - pave_core/models
       - pave_core/sim
       - pave_core/artifacts.py
       - pave_core/config.py
+      - pave_core/runtime.py
+      - pave_core/distributed.py
       - pave_core/episodes
     params:
       - sim
       - evaluate
       - robustness
+      - runtime
+      - cluster
     outs:
       - data/r0/robustness
     metrics:
@@ -203,16 +233,21 @@ stages:
         - stages/collect.py
         - stages/common.py
         - pave_core/collect.py
+        - pave_core/ray_backend.py
         - pave_core/policy.py
         - pave_core/normalizer.py
         - pave_core/models
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
         - pave_core/sim
       params:
         - sim
         - collect_rollouts
+        - runtime
+        - cluster
       outs:
         - data/r${key}/rollouts
 
@@ -231,11 +266,14 @@ stages:
         - pave_core/sim/tasks.py
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
       params:
         - model
         - targets
         - encode
+        - runtime
       outs:
         - data/r${key}/features
 
@@ -255,6 +293,8 @@ stages:
         - pave_core/sim/tasks.py
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
       outs:
         - data/r${key}/pool
@@ -278,10 +318,13 @@ stages:
         - pave_core/sim/tasks.py
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
       params:
         - sim
         - critic
+        - runtime
       outs:
         - data/r${key}/critic
 
@@ -307,6 +350,8 @@ stages:
         - pave_core/sim/tasks.py
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
       params:
         - sim
@@ -334,6 +379,8 @@ stages:
         - pave_core/sim/tasks.py
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
       params:
         - relabel
@@ -366,11 +413,14 @@ stages:
         - pave_core/sim/tasks.py
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
       params:
         - model
         - actor
         - evolve
+        - runtime
       outs:
         - data/r${key}/actor
 
@@ -389,14 +439,19 @@ stages:
         - pave_core/policy.py
         - pave_core/normalizer.py
         - pave_core/collect.py
+        - pave_core/ray_backend.py
         - pave_core/models
         - pave_core/sim
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
       params:
         - sim
         - evaluate
+        - runtime
+        - cluster
       outs:
         - data/r${key}/eval
         - data/r${key}/media
@@ -426,15 +481,20 @@ stages:
         - pave_core/policy.py
         - pave_core/normalizer.py
         - pave_core/collect.py
+        - pave_core/ray_backend.py
         - pave_core/models
         - pave_core/sim
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
       params:
         - sim
         - evaluate
         - robustness
+        - runtime
+        - cluster
       outs:
         - data/r${key}/robustness
       metrics:
@@ -459,15 +519,20 @@ stages:
         - pave_core/policy.py
         - pave_core/normalizer.py
         - pave_core/collect.py
+        - pave_core/ray_backend.py
         - pave_core/models
         - pave_core/sim
         - pave_core/artifacts.py
         - pave_core/config.py
+        - pave_core/runtime.py
+        - pave_core/distributed.py
         - pave_core/episodes
       params:
         - sim
         - evaluate
         - conditions
+        - runtime
+        - cluster
       outs:
         - data/r${key}/conditions
         - data/r${key}/condition_outcomes.json:
@@ -514,10 +579,13 @@ stages:
       - pave_core/features.py
       - pave_core/targets.py
       - pave_core/collect.py
+      - pave_core/ray_backend.py
       - pave_core/models
       - pave_core/sim
       - pave_core/artifacts.py
       - pave_core/config.py
+      - pave_core/runtime.py
+      - pave_core/distributed.py
       - pave_core/episodes
     params:
       - rounds

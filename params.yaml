@@ -13,6 +13,13 @@ sim:
   - PickPlaceCan
   image_size: 64
   horizon: {}
+runtime:
+  device: auto
+  precision: fp32
+cluster:
+  backend: local
+  address: null
+  max_retries: 2
 collect_demo:
   episodes_per_task: 100
   workers: 2
@@ -54,6 +61,7 @@ actor:
   lora_rank: null
   log_every: 50
   threads: 1
+  processes: 1
 evaluate:
   split: heldout
   episodes_per_task: 50
@@ -96,6 +104,7 @@ critic:
   calibration_bins: 10
   seed: 0
   workers: 2
+  processes: 1
 advantages:
   n_step: 20
   untie_n_from_h: false

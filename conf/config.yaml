@@ -21,6 +21,24 @@ sim:
   # Optional per-task override of M_task (max steps; also C_fail). Defaults: pave_core/sim/tasks.py.
   horizon: {}
 
+runtime:
+  # Where encode, actor and critic training and the policy's act (rollouts, evaluation) run: auto
+  # (CUDA when torch sees a GPU, else the CPU), cpu, cuda or cuda:N (docs/scale-out.md). The config
+  # hash covers the device type (cpu or cuda), so CUDA-made artifacts never pass for CPU-made ones.
+  device: auto
+  # fp32, or bf16: forward passes under bfloat16 autocast (the paper preset on a GPU).
+  precision: fp32
+
+cluster:
+  # Where episodes of collect, evaluate, robustness and conditions run: local (the stage's
+  # `workers` processes) or ray (one Ray task per episode; the same episode bytes).
+  backend: local
+  # Ray cluster to join: null starts a local instance of `workers` CPUs; "auto" joins the one
+  # `ray start` made on this machine; "ray://head:10001" a remote head.
+  address: null
+  # Ray re-runs of an episode whose worker died; then it is recorded censored (no step).
+  max_retries: 2
+
 collect_demo:
   # Scripted expert demonstrations per task (the `demo` split).
   episodes_per_task: 100
@@ -91,6 +109,10 @@ actor:
   # torch threads of actor training (base and rounds). 1: bytes independent of the core count; more:
   # faster where the cores are free (README, "Measured"), other bytes. Keep 1 for `dvc queue -j N`.
   threads: 1
+  # Data-parallel (DDP) training processes: each computes batch_size / processes rows of every
+  # batch, rank 0 writes. >1 launches them on this machine (torchrun's launcher); under your own
+  # torchrun (several machines) set it to its world size (docs/scale-out.md).
+  processes: 1
 
 evaluate:
   # heldout: the report's states (Appendix A); dev: tuning and model selection. Every default was
@@ -162,6 +184,8 @@ critic:
   seed: 0
   # Processes training the in-sample and the cross-fit critics side by side (same bytes).
   workers: 2
+  # Data-parallel (DDP) processes training each critic in turn (workers is then unused).
+  processes: 1
 
 advantages:
   # N of the N-step target (paper: N = H = 20, the chunk length); another N needs untie_n_from_h.

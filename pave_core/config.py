@@ -133,6 +133,12 @@ class CriticParams(_Section):
         "Data-parallel (DDP) processes training each critic, one critic after another (workers is then "
         "unused): the same global batch split over them. >1 launches them with torchrun's launcher."))
 
+    @model_validator(mode="after")
+    def _batch_splits(self) -> "CriticParams":
+        if self.batch_size % self.processes:
+            raise ValueError(f"batch_size ({self.batch_size}) must be a multiple of processes ({self.processes})")
+        return self
+
 
 class AdvantageParams(_Section):
     n_step: int = Field(default=ACTION_CHUNK, ge=1, description="N of eq. 16 (paper: N = H = 20).")
@@ -415,7 +421,14 @@ def section_values(params: Params, keys: Sequence[str]) -> dict[str, Any]:
 
 
 def config_hash(params: Params, keys: Sequence[str]) -> str:
-    """sha256 of exactly the params a stage reads (canonical JSON, defaults filled in)."""
+    """sha256 of exactly the params a stage reads (canonical JSON, defaults filled in), with
+    runtime.device as the device type it means on this machine (auto resolved, no card index): the
+    type decides the bytes, the card does not."""
+    if "runtime" in keys:
+        from pave_core.runtime import device_type  # imports torch, which most readers of params need not
+
+        runtime = params.runtime.model_copy(update={"device": device_type(params.runtime.device)})
+        params = params.model_copy(update={"runtime": runtime})
     return sha256_json(section_values(params, sorted(keys)))
 
 

@@ -1,6 +1,7 @@
 """actor (round 0): the base actor, trained on the successful expert demonstrations, all labelled
 positive (sec. 3.3), with the actor loss of eq. 12 on cached features (data/r0/actor); ``--blind``:
-the blind control, the same training without vision (data/blind/actor)."""
+the blind control, the same training without vision (data/blind/actor). On runtime.device; with
+actor.processes > 1, data-parallel over that many ranks (rank 0 writes)."""
 
 from __future__ import annotations
 
@@ -14,14 +15,16 @@ import torch
 
 from pave_core.artifacts import Artifact, ArtifactWriter, open_artifact
 from pave_core.config import Params, config_hash
+from pave_core.distributed import current_world, process_group, rank_zero
 from pave_core.episodes.manifest import write_parquet
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.config import ActorConfig, actor_config_from_params
 from pave_core.normalizer import Normalizer
 from pave_core.train.actor import TrainingPart, build_training_set, curriculum_weights, train_actor
-from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+from stages.common import (DATA_ROOT, StageError, artifact_dir, existing_output, run_in_ranks, runtime_lineage,
+                           stage_params, stage_runtime)
 
-READS = ("model", "actor")
+READS = ("model", "actor", "runtime")
 TRAIN_LOG_FILE = "train_log.parquet"
 
 
@@ -68,14 +71,19 @@ def train_into(dest: Path, round: int, params: Params, config_hash: str, config:
         except ValueError as err:
             raise StageError(f"actor.curriculum_tasks: {err}") from None
     version = hashlib.sha256(":".join([config_hash] + [a.hash for a in inputs]).encode()).hexdigest()[:12]
-    with ArtifactWriter(dest, kind="actor", stage="actor", round=round, config_hash=config_hash,
-                        inputs=inputs, policy_version=f"actor-r{round}-{version}") as tmp:
+    world = current_world()
+    runtime = stage_runtime(params, world)
+    writer = ArtifactWriter(dest, kind="actor", stage="actor", round=round, config_hash=config_hash, inputs=inputs,
+                            policy_version=f"actor-r{round}-{version}", extra=runtime_lineage(runtime, world))
+    with process_group(world, runtime.device), rank_zero(writer, world) as tmp:
         log = train_actor(config, demos.file(ENCODER_FILE), data, tmp, steps=steps, batch_size=hp.batch_size,
                           lr=hp.lr, weight_decay=hp.weight_decay, warmup_steps=hp.warmup_steps,
                           label_dropout=hp.label_dropout, seed=hp.seed, log_every=hp.log_every,
                           init_seed=params.model.init_seed, init_from=init_from.path if init_from is not None else None,
-                          curriculum_tasks=curriculum_tasks, curriculum_steps=curriculum_steps)
-        write_parquet(pa.Table.from_pylist(log), tmp / TRAIN_LOG_FILE)
+                          curriculum_tasks=curriculum_tasks, curriculum_steps=curriculum_steps, runtime=runtime,
+                          world=world)
+        if tmp is not None:
+            write_parquet(pa.Table.from_pylist(log), tmp / TRAIN_LOG_FILE)
     return dest
 
 
@@ -94,7 +102,9 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT, blind: bool 
         chash = config_hash(params, READS)
     dest = artifact_dir("actor", round, data_root, blind)
     demos = open_artifact(artifact_dir("features", 0, data_root), kind="features")
-    if existing_output(dest, chash, [demos]) is not None:
+    if existing_output(dest, chash, [demos]) is not None or \
+            run_in_ranks(params.actor.processes, "actor.processes", dest, "stages.actor", round, params_file,
+                         data_root, blind):
         return dest
     return train_into(dest, 0, params, chash, actor_config(params, demos),
                       [TrainingPart(load_features(demos), expert_demonstrations)], [demos])

@@ -181,3 +181,7 @@ def verify(path: Path = typer.Argument(DATA_ROOT, help="an artifact, or a folder
             typer.echo(f"FAIL  {err}")
     if failures:
         raise StageError(f"{failures} of {len(roots)} artifacts failed verification")
+
+
+if __name__ == "__main__":  # `torchrun ... -m stages.cli actor --round 0` on several machines
+    app()

@@ -5,11 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from pave_core.collect import CollectSettings, EnvSpec, EpisodeJob, ExpertSpec, SimEnvSpec, collect_to_artifact
-from pave_core.config import CollectRolloutsParams, SimParams
+from pave_core.config import ClusterParams, CollectRolloutsParams, SimParams
 from pave_core.episodes.splits import init_state_ids
+from pave_core.ray_backend import RayBackend
+from pave_core.runtime import device_type
 from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
 
-READS = ("sim", "collect_demo")
+READS = ("sim", "collect_demo", "cluster")
 
 
 def settings_for(sim: SimParams, config_hash: str, env: EnvSpec | None = None, all_frames: bool = True,
@@ -23,6 +25,15 @@ def settings_for(sim: SimParams, config_hash: str, env: EnvSpec | None = None, a
                            **corrections)
 
 
+def rollout_backend(cluster: ClusterParams, workers: int, device: str) -> RayBackend | None:
+    """None for local worker processes; for Ray, a local instance of ``workers`` CPUs unless
+    cluster.address names one, and with a policy on CUDA a share of a GPU per task."""
+    if cluster.backend == "local":
+        return None
+    return RayBackend(address=cluster.address, max_retries=cluster.max_retries, num_cpus=workers,
+                      gpus_per_task=1.0 / workers if device_type(device) == "cuda" else 0.0)
+
+
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     """Round 0 only (the CLI sends later rounds to another module)."""
     params, chash = stage_params(params_file, READS)
@@ -32,5 +43,6 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     sim = params.sim
     jobs = [EpisodeJob(task, state, "demo", 0)
             for task in sim.tasks for state in init_state_ids("demo", params.collect_demo.episodes_per_task)]
-    return collect_to_artifact(dest, jobs, ExpertSpec(), settings_for(sim, chash),
-                               workers=params.collect_demo.workers, stage="collect", round=0)
+    workers = params.collect_demo.workers
+    return collect_to_artifact(dest, jobs, ExpertSpec(), settings_for(sim, chash), workers=workers, stage="collect",
+                               round=0, backend=rollout_backend(params.cluster, workers, "cpu"))

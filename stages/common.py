@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+import importlib
+import shutil
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -10,14 +12,16 @@ import typer
 
 from pave_core.artifacts import Artifact, ArtifactError, open_artifact
 from pave_core.config import ConfigError, Params, config_hash, load_params
+from pave_core.distributed import RankFailedError, World, check_size, current_world, launch
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, MissingImagesError
 from pave_core.episodes.splits import SplitIsolationError
+from pave_core.runtime import DeviceError, Runtime
 
 DATA_ROOT = Path("data")
 
 # Bad input of any of these kinds ends the stage with one line naming the thing, exit code 2.
 USER_ERRORS = (ConfigError, ArtifactError, CorruptEpisodeError, MissingImagesError, SplitIsolationError,
-               FileNotFoundError)
+               FileNotFoundError, DeviceError)
 
 
 class StageError(RuntimeError):
@@ -48,7 +52,7 @@ def one_line_errors(command: Callable) -> Callable:
     def wrapper(*args, **kwargs):
         try:
             return command(*args, **kwargs)
-        except (*USER_ERRORS, StageError) as err:
+        except (*USER_ERRORS, StageError, RankFailedError) as err:
             typer.echo(f"error: {err}", err=True)
             raise typer.Exit(code=2) from None
 
@@ -75,3 +79,37 @@ def existing_output(dest: Path, config_hash_: str, inputs: Sequence[Artifact] | 
     artifact.verify()
     typer.echo(f"{dest}: up to date (artifact {artifact.hash[:12]})", err=True)
     return artifact
+
+
+def stage_runtime(params: Params, world: World | None = None) -> Runtime:
+    """params.runtime's device and precision in this process (``cuda``: the local rank's card)."""
+    return Runtime.of(params.runtime.device, params.runtime.precision, (world or current_world()).local_rank)
+
+
+def runtime_lineage(runtime: Runtime, world: World | None = None) -> dict:
+    """ARTIFACT.json's record of what computed an artifact: device, its name, precision, processes."""
+    return {"runtime": {**runtime.lineage(), "processes": (world or current_world()).size}}
+
+
+def _run_rank(module: str, args: tuple) -> None:
+    """One rank of a data-parallel stage: the stage module's own run(*args), which finds its rank
+    in the environment torchrun's launcher set."""
+    importlib.import_module(module).run(*args)
+
+
+def run_in_ranks(processes: int, key: str, dest: Path, module: str, *args) -> bool:
+    """Data-parallel stages: True when ``processes`` ranks were launched here and did the stage
+    (``module``.run(*args) in each); False when this process is to do it itself (one process, or a
+    rank of a torchrun world of that size). A dead rank ends them all, and the stage fails with one
+    line naming it; the writer's unfinished temp dir is removed, so nothing of ``dest`` appears."""
+    world = current_world()
+    if world.size > 1 or processes == 1:
+        check_size(world, processes, key)
+        return False
+    try:
+        launch(processes, _run_rank, (module, args))
+    except RankFailedError as err:
+        for temp in dest.parent.glob(f".{dest.name}.tmp-*"):
+            shutil.rmtree(temp, ignore_errors=True)
+        raise RankFailedError(f"{dest}: {err}; nothing was written") from None
+    return True

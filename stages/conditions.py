@@ -25,7 +25,7 @@ from stages.common import DATA_ROOT, StageError, artifact_dir, require_made_from
 from stages.evaluate import READS as EVALUATE_READS
 from stages.evaluate import episode_outcomes, evaluation_jobs, evaluation_rollouts
 
-READS = ("sim", "evaluate", "conditions")
+READS = ("sim", "evaluate", "runtime", "cluster", "conditions")
 CONDITIONS = ("positive", "negative", "null")
 CONDITIONS_FILE = "conditions.json"
 CONDITION_OUTCOMES_FILE = "condition_outcomes.json"
@@ -59,7 +59,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     evaluation = open_artifact(artifact_dir("eval", round, data_root), kind="collection")
     require_made_from(evaluation, actor)
     if evaluation.config_hash != config_hash(params, EVALUATE_READS):
-        raise StageError(f"{evaluation.path}: evaluated with other sim/evaluate params; rerun `dvc repro`")
+        raise StageError(f"{evaluation.path}: evaluated with other sim/evaluate/runtime/cluster params; rerun `dvc repro`")
     jobs = evaluation_jobs(params.sim.tasks, count, round, ev.split)
     root = artifact_dir("conditions", round, data_root)
     root.mkdir(parents=True, exist_ok=True)  # dvc tracks the folder even when nothing is rolled out

@@ -14,6 +14,7 @@ import torch
 from safetensors.torch import save_file
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.distributed import current_world, process_group
 from pave_core.episodes.manifest import write_parquet
 from pave_core.models.actor import load_actor
 from pave_core.models.critic import CriticConfig
@@ -21,9 +22,10 @@ from pave_core.models.tokenizer import load_tokenizer
 from pave_core.pool import pool_anchors, pool_members
 from pave_core.train.critic import (CALIBRATION_FILE, VALUES_FILE, calibration_table, frozen_state_tokens,
                                     score_pool, value_targets)
-from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+from stages.common import (DATA_ROOT, StageError, artifact_dir, existing_output, run_in_ranks, runtime_lineage,
+                           stage_params, stage_runtime)
 
-READS = ("sim", "critic")
+READS = ("sim", "critic", "runtime")
 
 
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
@@ -31,29 +33,39 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     dest = artifact_dir("critic", round, data_root)
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
     base = open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
-    if existing_output(dest, chash, [pool, base]) is not None:
+    if existing_output(dest, chash, [pool, base]) is not None or \
+            run_in_ranks(params.critic.processes, "critic.processes", dest, "stages.critic", round, params_file,
+                         data_root):
         return dest
     base.verify()
     frames, current = pool_anchors(pool_members(pool))
     if frames.num_rows == 0:
         raise StageError(f"{pool.path}: no pooled anchor to train a critic on (every rollout censored?)")
     torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
-    actor = load_actor(base.path)
-    states = frozen_state_tokens(actor, load_tokenizer(base.path), current, frames["instruction"].to_pylist())
+    world = current_world()
+    runtime = stage_runtime(params, world)
+    actor = load_actor(base.path).to(runtime.device)
+    states = frozen_state_tokens(actor, load_tokenizer(base.path), current, frames["instruction"].to_pylist(),
+                                 runtime=runtime)
+    del actor  # the critics read the states only: free its memory (GBs for the paper preset) first
     horizon = {task: params.sim.task_horizon(task) for task in set(frames["task"].to_pylist())}
     y = value_targets(frames["episode_id"].to_pylist(), frames["t"].to_numpy(), frames["length"].to_numpy(),
                       np.array([o == "success" for o in frames["outcome"].to_pylist()]),
                       np.array([horizon[t] for t in frames["task"].to_pylist()]))
     hp = params.critic
     cfg = CriticConfig(kind=hp.kind)
-    scores = score_pool(
-        cfg, states, np.asarray(frames["proprio"].to_pylist(), np.float32), y, frames["episode_id"].to_pylist(),
-        folds=hp.cross_fit_folds, steps=hp.steps, batch_size=hp.batch_size, lr=hp.lr, seed=hp.seed,
-        workers=hp.workers)
+    with process_group(world, runtime.device):
+        scores = score_pool(
+            cfg, states, np.asarray(frames["proprio"].to_pylist(), np.float32), y, frames["episode_id"].to_pylist(),
+            folds=hp.cross_fit_folds, steps=hp.steps, batch_size=hp.batch_size, lr=hp.lr, seed=hp.seed,
+            workers=hp.workers, runtime=runtime, world=world)
+    if not world.writes:
+        return dest
     chosen = scores.in_sample if hp.scoring == "in_sample" else scores.cross_fit
     with ArtifactWriter(dest, kind="critic", stage="critic", round=round, config_hash=chash, inputs=[pool, base],
                         extra={"trainable_parameters": scores.critics[0].trainable_parameter_count(),
-                               "critic": cfg.model_dump(), "scoring": hp.scoring}) as tmp:
+                               "critic": cfg.model_dump(), "scoring": hp.scoring,
+                               **runtime_lineage(runtime, world)}) as tmp:
         write_parquet(pa.table({
             "episode_id": frames["episode_id"], "t": frames["t"], "value": pa.array(chosen, pa.float64()),
             "value_in_sample": pa.array(scores.in_sample, pa.float64()),
@@ -64,5 +76,5 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         write_parquet(pa.Table.from_pylist(scores.log), tmp / "train_log.parquet")
         # critic_0 scored in-sample; critic_<k+1> is cross-fit fold k's
         for k, critic in enumerate(scores.critics):
-            save_file({n: p.contiguous() for n, p in critic.state_dict().items()}, tmp / f"critic_{k}.safetensors")
+            save_file({n: p.cpu().contiguous() for n, p in critic.state_dict().items()}, tmp / f"critic_{k}.safetensors")
     return dest

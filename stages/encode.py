@@ -13,9 +13,9 @@ from pave_core.artifacts import ArtifactWriter, open_artifact
 from pave_core.episodes.manifest import read_manifest
 from pave_core.features import ENCODER_FILE, build_encoder, encode_collection, load_encoder
 from pave_core.models.config import EncoderConfig, actor_config_from_params
-from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, runtime_lineage, stage_params, stage_runtime
 
-READS = ("model", "targets", "encode")
+READS = ("model", "targets", "encode", "runtime")
 
 
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
@@ -40,12 +40,14 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         encoder_cfg = EncoderConfig.model_validate(base.meta["encoder"])
         encoder = load_encoder(encoder_cfg, base.file(ENCODER_FILE))
         inputs.append(base)
+    runtime = stage_runtime(params)
     with ArtifactWriter(dest, kind="features", stage="encode", round=round, config_hash=chash,
                         inputs=inputs, policy_version=collection.meta["policy_version"],
                         extra={"encoder": encoder_cfg.model_dump(), "local_offset": params.targets.local_offset,
-                               "fractions": params.targets.fractions}) as tmp:
-        counts = encode_collection(collection, rows, encoder, tmp, local_offset=params.targets.local_offset,
-                                   fractions=params.targets.fractions, batch_size=params.encode.batch_size,
-                                   shift_copies=params.encode.shift_copies, shift_pixels=params.encode.shift_pixels)
+                               "fractions": params.targets.fractions, **runtime_lineage(runtime)}) as tmp:
+        counts = encode_collection(collection, rows, encoder.to(runtime.device), tmp,
+                                   local_offset=params.targets.local_offset, fractions=params.targets.fractions,
+                                   batch_size=params.encode.batch_size, shift_copies=params.encode.shift_copies,
+                                   shift_pixels=params.encode.shift_pixels, runtime=runtime)
     print(f"encoded {counts['episodes']} episodes: {counts['anchors']} anchors, {counts['targets']} targets")
     return dest

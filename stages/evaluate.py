@@ -24,10 +24,11 @@ from pave_core.episodes.splits import SplitIsolationError, init_state_ids, split
 from pave_core.evaluation import success_metrics
 from pave_core.media import write_episode_gif
 from pave_core.policy import PolicySpec
-from stages.collect import settings_for
-from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+from stages.collect import rollout_backend, settings_for
+from stages.common import (DATA_ROOT, StageError, artifact_dir, existing_output, runtime_lineage,
+                           stage_params, stage_runtime)
 
-READS = ("sim", "evaluate")
+READS = ("sim", "evaluate", "runtime", "cluster")
 METRICS_FILE = "metrics.json"
 OUTCOMES_FILE = "outcomes.json"
 SUCCESS_FILE = "success.json"  # success per round so far, chained round by round, for `dvc plots`
@@ -74,9 +75,12 @@ def evaluation_rollouts(dest: Path, round: int, actor: Artifact, params: Params,
     actor.verify()  # workers load the checkpoint by path: check every byte first
     ev, sim = params.evaluate, params.sim
     spec = PolicySpec(actor_dir=str(actor.path), policy_version=actor.meta["policy_version"],
-                      execute_steps=ev.execute_steps, condition=condition or ev.condition, seed=ev.seed)
+                      execute_steps=ev.execute_steps, condition=condition or ev.condition, seed=ev.seed,
+                      device=params.runtime.device, precision=params.runtime.precision)
     collect_to_artifact(dest, jobs, spec, settings_for(sim, chash, env, ev.all_frames), workers=ev.workers,
-                        stage=stage, round=round, inputs=[actor], desc=desc)
+                        stage=stage, round=round, inputs=[actor], desc=desc,
+                        backend=rollout_backend(params.cluster, ev.workers, params.runtime.device),
+                        extra=runtime_lineage(stage_runtime(params)))
     return open_artifact(dest, kind="collection")
 
 

@@ -17,9 +17,9 @@ from pave_core.normalizer import NORMALIZER_FILE, Normalizer
 from pave_core.pool import pool_members
 from pave_core.train.actor import PREDICTIVE_ONLY, TrainingPart
 from stages.actor import actor_config, train_into
-from stages.common import DATA_ROOT, artifact_dir, existing_output, require_made_from, stage_params
+from stages.common import DATA_ROOT, artifact_dir, existing_output, require_made_from, run_in_ranks, stage_params
 
-READS = ("model", "actor", "evolve")
+READS = ("model", "actor", "evolve", "runtime")
 
 
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
@@ -29,7 +29,9 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     base = open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
     labels_artifact = open_artifact(artifact_dir("labels", round, data_root), kind="labels")
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
-    if existing_output(dest, chash, [demos, base, labels_artifact, pool]) is not None:
+    if existing_output(dest, chash, [demos, base, labels_artifact, pool]) is not None or \
+            run_in_ranks(params.actor.processes, "actor.processes", dest, "stages.evolve", round, params_file,
+                         data_root):
         return dest
     base.verify()  # its weights are loaded by path as the starting point
     require_made_from(labels_artifact, pool)

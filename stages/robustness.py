@@ -14,7 +14,7 @@ from pave_core.sim.perturbations import PerturbedEnvSpec
 from stages.common import DATA_ROOT, artifact_dir, stage_params
 from stages.evaluate import evaluation_jobs, evaluation_rollouts
 
-READS = ("sim", "evaluate", "robustness")
+READS = ("sim", "evaluate", "runtime", "cluster", "robustness")
 ROBUSTNESS_FILE = "robustness.json"
 
 

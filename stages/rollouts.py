@@ -11,10 +11,11 @@ from pave_core.artifacts import open_artifact
 from pave_core.collect import EpisodeJob, collect_to_artifact
 from pave_core.episodes.splits import init_state_ids
 from pave_core.policy import PolicySpec
-from stages.collect import settings_for
-from stages.common import DATA_ROOT, artifact_dir, existing_output, stage_params
+from stages.collect import rollout_backend, settings_for
+from stages.common import (DATA_ROOT, artifact_dir, existing_output, runtime_lineage, stage_params,
+                           stage_runtime)
 
-READS = ("sim", "collect_rollouts")
+READS = ("sim", "collect_rollouts", "runtime", "cluster")
 
 
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
@@ -30,6 +31,9 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     jobs = [EpisodeJob(task, state, "evolution", round)
             for task in sim.tasks for state in init_state_ids("evolution", rollouts.episodes_per_task, offset)]
     spec = PolicySpec(actor_dir=str(actor.path), policy_version=actor.meta["policy_version"],
-                      execute_steps=rollouts.execute_steps, condition="positive", seed=rollouts.seed)
+                      execute_steps=rollouts.execute_steps, condition="positive", seed=rollouts.seed,
+                      device=params.runtime.device, precision=params.runtime.precision)
     return collect_to_artifact(dest, jobs, spec, settings_for(sim, chash, rollouts=rollouts),
-                               workers=rollouts.workers, stage="collect", round=round, inputs=[actor])
+                               workers=rollouts.workers, stage="collect", round=round, inputs=[actor],
+                               backend=rollout_backend(params.cluster, rollouts.workers, params.runtime.device),
+                               extra=runtime_lineage(stage_runtime(params)))
