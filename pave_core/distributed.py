@@ -79,12 +79,10 @@ def process_group(world: World, device: torch.device) -> Iterator[None]:
 
 
 def data_parallel(module: nn.Module, world: World, device: torch.device) -> nn.Module:
-    """``module`` with DDP's gradient all-reduce; itself for one process. Buffers are not broadcast
-    each step: every rank builds the same ones."""
+    """``module`` with DDP's gradient all-reduce; itself for one process."""
     if world.size == 1:
         return module
-    return nn.parallel.DistributedDataParallel(module, device_ids=[device.index] if device.type == "cuda" else None,
-                                               broadcast_buffers=False)
+    return nn.parallel.DistributedDataParallel(module, device_ids=[device.index] if device.type == "cuda" else None)
 
 
 def sum_over_ranks(values: dict[str, torch.Tensor], world: World) -> dict[str, torch.Tensor]:
