@@ -25,7 +25,7 @@ import torch
 from safetensors.torch import load_file
 from tqdm import tqdm
 
-from pave_core.distributed import SINGLE, World, data_parallel, sum_over_ranks
+from pave_core.distributed import SINGLE, World, sum_over_ranks
 from pave_core.features import Features
 from pave_core.models.actor import WEIGHTS_FILE, ActorBatch, WorldActionActor, parameter_counts, save_actor
 from pave_core.models.config import ActorConfig
@@ -35,6 +35,7 @@ from pave_core.normalizer import NORMALIZER_FILE, ActionScaling, Normalizer
 from pave_core.runtime import CPU, Runtime
 from pave_core.sim.tasks import TASKS
 from pave_core.targets import LOCAL_HORIZON, horizon_label
+from pave_core.train.step import actor_loss_module, actor_update
 
 CONDITIONS = ("positive", "negative", "null")
 # What ``TrainingPart.condition_of`` returns for an anchor that trains the predictive losses only:
@@ -229,28 +230,6 @@ def _learning_rate(step: int, base: float, warmup: int, total: int) -> float:
     return base * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
-class _ActorLoss(torch.nn.Module):
-    """eq. 12 as a module's forward, where DDP hooks its gradient all-reduce in."""
-
-    def __init__(self, actor: WorldActionActor) -> None:
-        super().__init__()
-        self.actor = actor
-
-    def forward(self, batch: ActorBatch) -> dict[str, torch.Tensor]:
-        return self.actor.forward_train(batch)
-
-
-def rank_batch(batch: ActorBatch, world: World, device: torch.device) -> ActorBatch:
-    """The rows of a global batch that ``world``'s rank computes, on ``device``; a shard carries
-    the global batch's mask sums, so its losses add up over the ranks to the global batch's."""
-    if world.size > 1:
-        totals = {f"{name}_total": batch[f"{name}_mask"].sum() for name in ("action", "local", "mh")
-                  if f"{name}_mask" in batch}
-        rows = world.shard(len(batch["actions"]))
-        batch = {**{key: value[rows] for key, value in batch.items()}, **totals}
-    return {key: value.to(device) for key, value in batch.items()}
-
-
 def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_dir: Path | None, *, steps: int,
                 batch_size: int, lr: float, weight_decay: float, warmup_steps: int, label_dropout: float,
                 seed: int, log_every: int, init_seed: int = 0, init_from: Path | None = None,
@@ -273,7 +252,7 @@ def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_
     tokenizer = make_tokenizer(config)
     parameters = actor.trainable_parameters()
     optimizer = torch.optim.AdamW(parameters, lr=lr, weight_decay=weight_decay)
-    loss_of = data_parallel(_ActorLoss(actor), world, runtime.device)
+    loss_of = actor_loss_module(actor, world, runtime)
     generator = torch.Generator().manual_seed(seed)
     first_phase = curriculum_weights(data, curriculum_tasks) if curriculum_steps > 0 else data.sample_weight
     log = []
@@ -283,17 +262,8 @@ def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_
             group["lr"] = _learning_rate(step, lr, warmup_steps, steps)
         weight = first_phase if step < curriculum_steps else data.sample_weight
         idx = torch.multinomial(weight, batch_size, replacement=True, generator=generator)
-        batch = make_batch(data, idx, tokenizer, config, generator, label_dropout)
-        # drawn on the CPU for the whole global batch, whatever the device and the rank
-        batch["noise"] = torch.randn(batch["actions"].shape)
-        batch["tau"] = torch.rand(batch_size)
-        with runtime.autocast():
-            losses = loss_of(rank_batch(batch, world, runtime.device))
-        optimizer.zero_grad(set_to_none=True)
-        # DDP averages the ranks' gradients; each rank's loss is its share of the global sum
-        (losses["loss"] * world.size).backward()
-        torch.nn.utils.clip_grad_norm_(parameters, 1.0)
-        optimizer.step()
+        losses = actor_update(loss_of, make_batch(data, idx, tokenizer, config, generator, label_dropout),
+                              optimizer, parameters, runtime, world)
         if step % log_every == 0 or step == steps - 1:
             losses = sum_over_ranks(losses, world)
             row = {"step": step, **{k: v.item() for k, v in losses.items()}, "lr": optimizer.param_groups[0]["lr"]}
