@@ -17,7 +17,9 @@ from pave_core.config import ActorParams, ModelParams, Params
 from pave_core.distributed import World, current_world, launch, process_group
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.config import EncoderConfig
+from pave_core.models.critic import CriticConfig
 from pave_core.train.actor import TrainingPart, build_training_set, train_actor
+from pave_core.train.critic import train_critic
 from tests.test_features import encoded  # noqa: F401  (fixture)
 from tests.test_train_actor import fixture_config
 
@@ -26,7 +28,8 @@ STEPS, BATCH = 30, 8
 
 
 def _train(features_dir: str, out_dir: str) -> None:
-    """One rank (or the one process) of the comparison: its log and weights under out_dir/rank<r>."""
+    """One rank (or the one process) of the comparison: its actor's log and weights and its critic's
+    under out_dir/rank<r> (one launch for both: starting ranks costs most of the time)."""
     torch.set_num_threads(1)
     world = current_world()
     config = fixture_config()
@@ -38,6 +41,7 @@ def _train(features_dir: str, out_dir: str) -> None:
         log = train_actor(config, Path(features_dir) / ENCODER_FILE, data, out, steps=STEPS, batch_size=BATCH,
                           lr=1e-3, weight_decay=0.0, warmup_steps=2, label_dropout=0.3, seed=0, log_every=1,
                           world=world)
+        _train_critic(out, world)
     (out / "log.json").write_text(json.dumps(log))
 
 
@@ -58,7 +62,17 @@ def test_world_shards_split_a_batch_in_order():
         World(0, 3).shard(8)
 
 
-def test_two_gloo_ranks_train_like_one_process_and_hold_the_same_weights(features_dir, tmp_path):
+def _train_critic(out: Path, world: World) -> None:
+    g = torch.Generator().manual_seed(0)
+    states, proprio = torch.randn(64, 5, 16, generator=g).half(), torch.randn(64, 9, generator=g)
+    y = -torch.rand(64, generator=g).double().numpy()
+    critic, log = train_critic(CriticConfig(width=32), states, proprio, y, steps=20, batch_size=8, lr=1e-3, seed=0,
+                               world=world)
+    torch.save({"log": log, "weights": torch.cat([p.detach().flatten() for p in critic.parameters()])},
+               out / "critic.pt")
+
+
+def test_two_gloo_ranks_train_actor_and_critic_like_one_process_with_the_same_weights(features_dir, tmp_path):
     _train(str(features_dir), str(tmp_path / "one"))
     launch(2, _train, (str(features_dir), str(tmp_path / "two")))
     one = json.loads((tmp_path / "one/rank0/log.json").read_text())
@@ -69,6 +83,13 @@ def test_two_gloo_ranks_train_like_one_process_and_hold_the_same_weights(feature
     assert deviation < 0.02
     weights = [(tmp_path / f"two/rank{r}/model.safetensors").read_bytes() for r in (0, 1)]
     assert weights[0] == weights[1]  # DDP keeps every rank's weights identical
+
+    # the critic, trained in the same ranks
+    alone, *critics = (torch.load(tmp_path / f"{run}/critic.pt") for run in ("one/rank0", "two/rank0", "two/rank1"))
+    assert torch.equal(critics[0]["weights"], critics[1]["weights"])
+    assert [row["loss"] for row in critics[0]["log"]] == pytest.approx([row["loss"] for row in alone["log"]], rel=1e-3)
+    # Adam turns float noise in near-zero gradients into steps of up to lr: weights agree to a few lr
+    torch.testing.assert_close(critics[0]["weights"], alone["weights"], rtol=0, atol=5e-3)
 
 
 def _rank_pids(parent: int) -> list[int]:
@@ -106,29 +127,3 @@ def test_a_killed_rank_fails_the_stage_in_one_line_naming_it_and_nothing_is_writ
         "error: data/r0/actor: rank 1 of 2 failed (killed by SIGKILL); nothing was written"], stderr[-2000:]
     assert not (work / "data/r0/actor").exists() and not list((work / "data/r0").glob(".actor.tmp-*"))
 
-
-def _train_critic(out_dir: str) -> None:
-    from pave_core.models.critic import CriticConfig
-    from pave_core.train.critic import train_critic
-
-    torch.set_num_threads(1)
-    world = current_world()
-    g = torch.Generator().manual_seed(0)
-    states, proprio = torch.randn(64, 5, 16, generator=g).half(), torch.randn(64, 9, generator=g)
-    y = -torch.rand(64, generator=g).double().numpy()
-    with process_group(world, torch.device("cpu")):
-        critic, log = train_critic(CriticConfig(width=32), states, proprio, y, steps=20, batch_size=8, lr=1e-3,
-                                   seed=0, world=world)
-    weights = torch.cat([p.detach().flatten() for p in critic.parameters()])
-    torch.save({"log": log, "weights": weights}, Path(out_dir) / f"critic{world.rank}.pt")
-
-
-def test_two_gloo_ranks_train_a_critic_like_one_process(tmp_path):
-    _train_critic(str(tmp_path))
-    one = torch.load(tmp_path / "critic0.pt")
-    launch(2, _train_critic, (str(tmp_path),))
-    ranks = [torch.load(tmp_path / f"critic{r}.pt") for r in (0, 1)]
-    assert torch.equal(ranks[0]["weights"], ranks[1]["weights"])
-    assert [row["loss"] for row in ranks[0]["log"]] == pytest.approx([row["loss"] for row in one["log"]], rel=1e-3)
-    # Adam turns float noise in near-zero gradients into steps of up to lr: weights agree to a few lr
-    torch.testing.assert_close(ranks[0]["weights"], one["weights"], rtol=0, atol=5e-3)
