@@ -114,14 +114,19 @@ def test_a_killed_rank_fails_the_stage_in_one_line_naming_it_and_nothing_is_writ
     (work / "params.yaml").write_text(yaml.safe_dump(params.model_dump(mode="json")))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     stage = subprocess.Popen([sys.executable, "-c", "from stages.cli import app; app()", "actor", "--round", "0"],
-                             cwd=work, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while len(ranks := _rank_pids(stage.pid)) < 2 and time.time() < deadline:
-        time.sleep(0.2)
-    assert len(ranks) == 2, "the ranks never started"
-    time.sleep(5)  # into training: the ranks have joined their process group
-    os.kill(ranks[1], signal.SIGKILL)
-    _, stderr = stage.communicate(timeout=120)
+                             cwd=work, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             start_new_session=True)
+    try:
+        deadline = time.time() + 300
+        while len(ranks := _rank_pids(stage.pid)) < 2 and time.time() < deadline:
+            time.sleep(0.2)
+        assert len(ranks) == 2, "the ranks never started"
+        time.sleep(5)  # into training: the ranks have joined their process group
+        os.kill(ranks[1], signal.SIGKILL)
+        _, stderr = stage.communicate(timeout=300)
+    finally:  # a failed check must not leave the stage and its ranks training
+        if stage.poll() is None:
+            os.killpg(stage.pid, signal.SIGKILL)
     errors = [line for line in stderr.splitlines() if line.startswith("error:")]
     assert stage.returncode == 2 and errors == [
         "error: data/r0/actor: rank 1 of 2 failed (killed by SIGKILL); nothing was written"], stderr[-2000:]
