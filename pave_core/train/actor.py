@@ -25,14 +25,17 @@ import torch
 from safetensors.torch import load_file
 from tqdm import tqdm
 
+from pave_core.distributed import SINGLE, World, sum_over_ranks
 from pave_core.features import Features
 from pave_core.models.actor import WEIGHTS_FILE, ActorBatch, WorldActionActor, parameter_counts, save_actor
 from pave_core.models.config import ActorConfig
 from pave_core.models.seeding import ActorSeeds
 from pave_core.models.tokenizer import build_word_tokenizer, load_tokenizer, tokenize_prompts
 from pave_core.normalizer import NORMALIZER_FILE, ActionScaling, Normalizer
+from pave_core.runtime import CPU, Runtime
 from pave_core.sim.tasks import TASKS
 from pave_core.targets import LOCAL_HORIZON, horizon_label
+from pave_core.train.step import actor_loss_module, actor_update
 
 CONDITIONS = ("positive", "negative", "null")
 # What ``TrainingPart.condition_of`` returns for an anchor that trains the predictive losses only:
@@ -227,43 +230,47 @@ def _learning_rate(step: int, base: float, warmup: int, total: int) -> float:
     return base * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
-def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_dir: Path, *, steps: int,
+def train_actor(config: ActorConfig, encoder_file: Path, data: TrainingSet, out_dir: Path | None, *, steps: int,
                 batch_size: int, lr: float, weight_decay: float, warmup_steps: int, label_dropout: float,
                 seed: int, log_every: int, init_seed: int = 0, init_from: Path | None = None,
-                curriculum_tasks: Sequence[str] = (), curriculum_steps: int = 0) -> list[dict]:
-    """Train and save an actor into ``out_dir``; returns the training log rows.
+                curriculum_tasks: Sequence[str] = (), curriculum_steps: int = 0, runtime: Runtime = CPU,
+                world: World = SINGLE) -> list[dict]:
+    """Train and save an actor into ``out_dir`` (None: train only, a data-parallel rank other than
+    0); returns the training log rows.
 
     Frozen parts are drawn from ``init_seed`` (model.init_seed), trainable parts, batches, label
     dropout and flow noise from ``seed`` (actor.seed). The first ``curriculum_steps`` updates sample
-    only anchors of ``curriculum_tasks``."""
+    only anchors of ``curriculum_tasks``. The model runs on ``runtime``'s device and precision; in a
+    data-parallel ``world`` each rank computes its share of every batch_size batch."""
     actor = WorldActionActor(config, load_pretrained=init_from is None, seeds=ActorSeeds(init_seed, seed))
-    torch.manual_seed(seed)  # flow noise and time of forward_train
+    torch.manual_seed(seed)  # flow noise and time
     if init_from is not None:  # later rounds restart from the base actor (sec. 3.3)
         actor.load_state_dict(load_file(init_from / WEIGHTS_FILE), strict=True)
     # the encoder that made the cached features is the one the deployed actor must run
     actor.encoder.load_state_dict(load_file(encoder_file), strict=True)
-    actor.train()
+    actor.to(runtime.device).train()
     tokenizer = make_tokenizer(config)
     parameters = actor.trainable_parameters()
     optimizer = torch.optim.AdamW(parameters, lr=lr, weight_decay=weight_decay)
+    loss_of = actor_loss_module(actor, world, runtime)
     generator = torch.Generator().manual_seed(seed)
     first_phase = curriculum_weights(data, curriculum_tasks) if curriculum_steps > 0 else data.sample_weight
     log = []
-    bar = tqdm(range(steps), desc="actor", unit="step", dynamic_ncols=True)
+    bar = tqdm(range(steps), desc="actor", unit="step", dynamic_ncols=True, disable=not world.writes)
     for step in bar:
         for group in optimizer.param_groups:
             group["lr"] = _learning_rate(step, lr, warmup_steps, steps)
         weight = first_phase if step < curriculum_steps else data.sample_weight
         idx = torch.multinomial(weight, batch_size, replacement=True, generator=generator)
-        losses = actor.forward_train(make_batch(data, idx, tokenizer, config, generator, label_dropout))
-        optimizer.zero_grad(set_to_none=True)
-        losses["loss"].backward()
-        torch.nn.utils.clip_grad_norm_(parameters, 1.0)
-        optimizer.step()
+        losses = actor_update(loss_of, make_batch(data, idx, tokenizer, config, generator, label_dropout),
+                              optimizer, parameters, runtime, world)
         if step % log_every == 0 or step == steps - 1:
+            losses = sum_over_ranks(losses, world)
             row = {"step": step, **{k: v.item() for k, v in losses.items()}, "lr": optimizer.param_groups[0]["lr"]}
             log.append(row)
             bar.set_postfix(loss=f"{row['loss']:.3f}", fm=f"{row['fm']:.3f}")
+    if out_dir is None:
+        return log
     actor.eval()
     save_actor(actor, out_dir)
     tokenizer.save_pretrained(str(out_dir))
