@@ -8,9 +8,14 @@ Targets that would cross a provenance-segment boundary are not computed and are 
 Files of a features artifact:
   features.safetensors   ``current`` (F, N_v, d_v) and ``targets`` (P, N_v, d_v), float16; with
                          shift augmentation also ``current_shifted`` (F, K, N_v, d_v): E of K
-                         randomly shifted copies of each anchor's frames
-  frames.parquet         one row per anchor: episode_id, task, t, feature_row, proprio, action,
-                         segment, plus episode fields (length, outcome, action_source, ...)
+                         randomly shifted copies of each anchor's frames. A single-image encoder's
+                         E_pair is a function of the two frames' own grids (``pair_tokens``), so
+                         for it ``current`` holds every observation (the anchors and each episode's
+                         last one) and ``pairs`` (P, 2) int64 the two ``current`` rows of each target
+                         instead of ``targets``: the targets are formed when training gathers them
+                         (``PairedTargets``), at a sixth of the bytes with the paper's 5 targets
+  frames.parquet         one row per anchor: episode_id, task, t, feature_row (its ``current``
+                         row), proprio, action, segment, plus episode fields (length, outcome, ...)
   targets_index.parquet  episode_id, t, horizon, target_t, valid, target_row (null when invalid)
   encoder.safetensors    the frozen encoder's weights, so the online actor embeds frames exactly
                          as the features were embedded (random-init tiny encoders included)
@@ -34,7 +39,7 @@ from pave_core.artifacts import Artifact
 from pave_core.episodes.manifest import episode_file, write_parquet
 from pave_core.episodes.mcap_episode import Episode, read_episode
 from pave_core.models.config import EncoderConfig
-from pave_core.models.encoder import FrozenVisualEncoder
+from pave_core.models.encoders import FrozenVisualEncoder, frozen_encoder, pair_tokens
 from pave_core.models.seeding import seeded
 from pave_core.targets import paired_target_table
 
@@ -60,7 +65,7 @@ def build_encoder(cfg: EncoderConfig, init_seed: int) -> FrozenVisualEncoder:
     """The frozen encoder: local weights if configured, else a random init drawn from model.init_seed
     (the same stream an actor built with that seed draws its encoder from)."""
     with seeded(init_seed, "encoder"):
-        return FrozenVisualEncoder(cfg)
+        return frozen_encoder(cfg)
 
 
 def save_encoder(encoder: FrozenVisualEncoder, path: Path) -> None:
@@ -68,7 +73,7 @@ def save_encoder(encoder: FrozenVisualEncoder, path: Path) -> None:
 
 
 def load_encoder(cfg: EncoderConfig, path: Path) -> FrozenVisualEncoder:
-    encoder = FrozenVisualEncoder(cfg, load_pretrained=False)
+    encoder = frozen_encoder(cfg, load_pretrained=False)
     encoder.load_state_dict(load_file(path), strict=True)
     return encoder
 
@@ -119,13 +124,15 @@ def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset
                     acc: _Accumulator) -> None:
     meta, length = episode.meta, episode.meta.length
     views = [torch.from_numpy(episode.images[v]) for v in ("global", "wrist")]
-    anchors = torch.arange(length)
-    current = _batched(encoder.encode_current, [views[0][anchors], views[1][anchors]], batch_size)
+    # a frame-wise encoder's targets are rows of ``current``, so the last observation (no anchor,
+    # but the frame of the targets at h = T) is encoded too
+    observed = torch.arange(length + 1 if encoder.frame_wise else length)
+    current = _batched(encoder.encode_current, [views[0][observed], views[1][observed]], batch_size)
     if shift_copies:
         # seeded by the episode, so a re-encode gives the same bytes whatever else is encoded
         generator = torch.Generator().manual_seed(zlib.crc32(meta.episode_id.encode()))
         acc.shifted.append(torch.stack([
-            _batched(encoder.encode_current, [shift_frames(v[anchors], shift_pixels, generator) for v in views],
+            _batched(encoder.encode_current, [shift_frames(v[observed], shift_pixels, generator) for v in views],
                      batch_size) for _ in range(shift_copies)], dim=1))
 
     segments = observation_segments(episode)
@@ -134,8 +141,11 @@ def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset
     t, target_t, valid = table["t"][keep], table["target_t"][keep], table["valid"][keep]
     horizons = table["horizon"][keep]
     pair_t, pair_h = torch.from_numpy(t[valid]), torch.from_numpy(target_t[valid])
-    targets = _batched(lambda g0, w0, g1, w1: encoder.encode_pair((g0, w0), (g1, w1)),
-                       [views[0][pair_t], views[1][pair_t], views[0][pair_h], views[1][pair_h]], batch_size)
+    if encoder.frame_wise:
+        targets = torch.stack([pair_t, pair_h], dim=1).long() + acc.num_current
+    else:
+        targets = _batched(lambda g0, w0, g1, w1: encoder.encode_pair((g0, w0), (g1, w1)),
+                           [views[0][pair_t], views[1][pair_t], views[0][pair_h], views[1][pair_h]], batch_size)
 
     target_row = np.full(len(t), -1, dtype=np.int64)
     target_row[valid] = acc.num_targets + np.arange(int(valid.sum()))
@@ -153,7 +163,7 @@ def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset
             "proprio": episode.proprio[step].tolist(), "action": episode.actions[step].tolist()})
     acc.current.append(current)
     acc.targets.append(targets)
-    acc.num_current += length
+    acc.num_current += len(observed)
     acc.num_targets += len(targets)
 
 
@@ -176,8 +186,11 @@ def encode_collection(collection: Artifact, rows: Sequence[dict], encoder: Froze
         _encode_episode(episode, encoder, local_offset, fractions, batch_size, shift_copies, shift_pixels, acc)
     d_v, n_v = encoder.cfg.hidden_size, encoder.cfg.num_visual_tokens
     empty = torch.empty(0, n_v, d_v, dtype=torch.float16)
-    tensors = {"current": torch.cat(acc.current) if acc.current else empty,
-               "targets": torch.cat(acc.targets) if acc.targets else empty}
+    tensors = {"current": torch.cat(acc.current) if acc.current else empty}
+    if encoder.frame_wise:
+        tensors["pairs"] = torch.cat(acc.targets) if acc.targets else torch.empty(0, 2, dtype=torch.int64)
+    else:
+        tensors["targets"] = torch.cat(acc.targets) if acc.targets else empty
     if shift_copies:
         tensors["current_shifted"] = (torch.cat(acc.shifted) if acc.shifted
                                       else torch.empty(0, shift_copies, n_v, d_v, dtype=torch.float16))
@@ -185,7 +198,37 @@ def encode_collection(collection: Artifact, rows: Sequence[dict], encoder: Froze
     write_parquet(pa.Table.from_pylist(acc.frames, schema=FRAMES_SCHEMA), out_dir / FRAMES_FILE)
     write_parquet(pa.Table.from_pylist(acc.target_rows, schema=TARGETS_SCHEMA), out_dir / TARGETS_INDEX_FILE)
     save_encoder(encoder, out_dir / ENCODER_FILE)
-    return {"episodes": len(usable), "anchors": acc.num_current, "targets": acc.num_targets}
+    return {"episodes": len(usable), "anchors": len(acc.frames), "targets": acc.num_targets}
+
+
+@dataclass
+class PairedTargets:
+    """The E_pair targets of a single-image encoder, formed from the cached per-frame tokens when
+    indexed: ``targets[rows]`` is ``pair_tokens`` of the two frames of each row (float32)."""
+
+    frames: torch.Tensor  # (O, N_v, d_v) float16, the features' ``current``
+    pairs: torch.Tensor  # (P, 2) int64 rows of ``frames``: (o_t, o_h)
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def __getitem__(self, rows: torch.Tensor) -> torch.Tensor:
+        pair = self.pairs[rows]
+        return pair_tokens(self.frames[pair[..., 0]].float(), self.frames[pair[..., 1]].float())
+
+
+Targets = torch.Tensor | PairedTargets
+
+
+def concat_targets(parts: Sequence[Targets]) -> Targets:
+    """The targets of several features artifacts, in order (rows of a later part follow the earlier)."""
+    if all(isinstance(part, torch.Tensor) for part in parts):
+        return torch.cat(list(parts))
+    if not all(isinstance(part, PairedTargets) for part in parts):
+        raise ValueError("features of a video encoder and of a single-image encoder cannot train together")
+    offsets = np.cumsum([0] + [len(part.frames) for part in parts[:-1]])
+    return PairedTargets(torch.cat([part.frames for part in parts]),
+                         torch.cat([part.pairs + int(offset) for part, offset in zip(parts, offsets)]))
 
 
 @dataclass
@@ -193,7 +236,7 @@ class Features:
     """A features artifact loaded for training (tensors memory-mapped by safetensors)."""
 
     current: torch.Tensor
-    targets: torch.Tensor
+    targets: Targets
     frames: pa.Table
     targets_index: pa.Table
     shifted: torch.Tensor | None = None  # (F, K, N_v, d_v) when encoded with shift augmentation
@@ -201,6 +244,7 @@ class Features:
 
 def load_features(artifact: Artifact) -> Features:
     tensors = load_file(artifact.file(FEATURES_FILE))
-    return Features(current=tensors["current"], targets=tensors["targets"], shifted=tensors.get("current_shifted"),
+    targets = PairedTargets(tensors["current"], tensors["pairs"]) if "pairs" in tensors else tensors["targets"]
+    return Features(current=tensors["current"], targets=targets, shifted=tensors.get("current_shifted"),
                     frames=pq.read_table(artifact.file(FRAMES_FILE)),
                     targets_index=pq.read_table(artifact.file(TARGETS_INDEX_FILE)))

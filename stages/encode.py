@@ -12,7 +12,7 @@ import torch
 from pave_core.artifacts import ArtifactWriter, open_artifact
 from pave_core.episodes.manifest import read_manifest
 from pave_core.features import ENCODER_FILE, build_encoder, encode_collection, load_encoder
-from pave_core.models.config import EncoderConfig, actor_config_from_params
+from pave_core.models.config import actor_config_from_params, encoder_config
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
 
 READS = ("model", "targets", "encode")
@@ -37,7 +37,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         base = open_artifact(artifact_dir("features", 0, data_root), kind="features")
         if base.config_hash != chash:
             raise StageError(f"{base.path}: encoded with other model/targets params; rerun the pipeline")
-        encoder_cfg = EncoderConfig.model_validate(base.meta["encoder"])
+        encoder_cfg = encoder_config(base.meta["encoder"])
         encoder = load_encoder(encoder_cfg, base.file(ENCODER_FILE))
         inputs.append(base)
     with ArtifactWriter(dest, kind="features", stage="encode", round=round, config_hash=chash,

@@ -9,7 +9,7 @@ from pave_core.episodes.manifest import episode_file, read_manifest
 from pave_core.episodes.mcap_episode import Episode, read_episode
 from pave_core.features import (ENCODER_FILE, FEATURES_FILE, FRAMES_FILE, TARGETS_INDEX_FILE, build_encoder,
                                 encode_collection, load_encoder, observation_segments, shift_frames)
-from pave_core.models.config import EncoderConfig
+from pave_core.models.config import VJEPA2EncoderConfig
 from tests.fakes import FakeEnvSpec
 from tests.test_collect import JOBS, _collect
 
@@ -34,7 +34,7 @@ def encoded(tmp_path_factory):
     root = tmp_path_factory.mktemp("features")
     collection = open_artifact(_collect(root / "demo", env=FakeEnvSpec(image_size=64), jobs=JOBS[:3]))
     rows = list(read_manifest(collection, "demo").iter_rows(named=True))
-    encoder = build_encoder(EncoderConfig(), init_seed=0)
+    encoder = build_encoder(VJEPA2EncoderConfig(), init_seed=0)
     (root / "out").mkdir()
     counts = encode_collection(collection, rows, encoder, root / "out", local_offset=2,
                                fractions=(0.5, 1.0), batch_size=4)
@@ -73,7 +73,7 @@ def test_cached_tensors_are_the_encoder_outputs(encoded):
 
 def test_encoder_weights_travel_with_the_features(encoded):
     _, _, encoder, out, _ = encoded
-    reloaded = load_encoder(EncoderConfig(), out / ENCODER_FILE)
+    reloaded = load_encoder(VJEPA2EncoderConfig(), out / ENCODER_FILE)
     image = torch.randint(0, 256, (1, 64, 64, 3), dtype=torch.uint8)
     torch.testing.assert_close(reloaded.encode_current(image, image), encoder.encode_current(image, image))
 
@@ -102,3 +102,32 @@ def test_shifted_copies_are_encodings_of_shifted_frames_and_reproducible(encoded
     assert tensors["current_shifted"].shape == (len(clean["current"]), 2, *clean["current"].shape[1:])
     assert not torch.equal(tensors["current_shifted"][:, 0], tensors["current"])
     assert not torch.equal(tensors["current_shifted"][:, 0], tensors["current_shifted"][:, 1])
+
+
+def test_a_single_image_encoder_caches_frames_and_forms_its_targets_when_gathered(tmp_path, encoded):
+    from pave_core.artifacts import ArtifactWriter
+    from pave_core.features import PairedTargets, concat_targets, load_features
+    from pave_core.models.config import Dinov2EncoderConfig
+
+    collection, rows, _, _, _ = encoded
+    tiny = Dinov2EncoderConfig(image_size=28, hidden_size=128, num_hidden_layers=2, num_attention_heads=2)
+    encoder = build_encoder(tiny, init_seed=0)
+    with ArtifactWriter(tmp_path / "f", kind="features", stage="encode", round=0, config_hash="c") as out:
+        counts = encode_collection(collection, rows, encoder, out, local_offset=2, fractions=(0.5, 1.0), batch_size=4)
+    features = load_features(open_artifact(tmp_path / "f"))
+    lengths = [row["length"] for row in rows]
+    assert counts["anchors"] == sum(lengths) == features.frames.num_rows
+    assert len(features.current) == sum(lengths) + len(rows)  # each episode's last observation too
+    assert isinstance(features.targets, PairedTargets) and len(features.targets) == counts["targets"]
+    episode = read_episode(episode_file(collection, rows[1]))
+    g, w = (torch.from_numpy(episode.images[v]) for v in ("global", "wrist"))
+    pair = next(r for r in features.targets_index.to_pylist() if r["episode_id"] == rows[1]["episode_id"]
+                and r["t"] == 3 and r["horizon"] == "1.0")
+    assert pair["target_t"] == 4  # T = 4: the last observation, which is no anchor
+    expected = encoder.encode_pair((g[3:4], w[3:4]), (g[4:5], w[4:5]))[0]
+    torch.testing.assert_close(features.targets[torch.tensor([pair["target_row"]])][0], expected, atol=2e-2, rtol=1e-2)
+    both = concat_targets([features.targets, features.targets])
+    row = torch.tensor([len(features.targets) + pair["target_row"]])
+    assert len(both) == 2 * len(features.targets) and torch.equal(both[row], features.targets[torch.tensor([pair["target_row"]])])
+    with pytest.raises(ValueError, match="cannot train together"):
+        concat_targets([features.targets, torch.zeros(1, 8, 128)])

@@ -18,7 +18,7 @@ from pave_core.models.action_expert import (
 )
 from pave_core.models.backbone import WorldActionBackbone
 from pave_core.models.config import ActorConfig
-from pave_core.models.encoder import FrozenVisualEncoder
+from pave_core.models.encoders import frozen_encoder
 from pave_core.models.predictors import LocalPredictor, MultiHorizonPredictor, masked_cosine_loss
 from pave_core.models.seeding import ActorSeeds, seeded
 
@@ -48,7 +48,7 @@ def actor_loss(fm: Tensor, local: Tensor, mh: Tensor, lambda_local: float, lambd
 
 
 class WorldActionActor(nn.Module):
-    """Frozen V-JEPA 2 -> frozen projector -> Qwen2 + LoRA -> flow DiT; predictors for training only."""
+    """Frozen encoder -> frozen projector -> Qwen2 + LoRA -> flow DiT; predictors for training only."""
 
     def __init__(self, config: ActorConfig, load_pretrained: bool = True, seeds: ActorSeeds | None = None) -> None:
         """``seeds`` (model.init_seed, actor.seed): frozen parts from the first, trainable parts from
@@ -58,7 +58,7 @@ class WorldActionActor(nn.Module):
         d_v, d_l = config.encoder.hidden_size, config.backbone.hidden_size
         frozen, trainable = seeds if seeds is not None else (None, None)
         with seeded(frozen, "encoder"):
-            self.encoder = FrozenVisualEncoder(config.encoder, load_pretrained)
+            self.encoder = frozen_encoder(config.encoder, load_pretrained)
         self.backbone = WorldActionBackbone(config.backbone, d_v, config.num_placeholders, load_pretrained, seeds)
         with seeded(trainable, "action_expert"):
             self.action_expert = ActionExpert(

@@ -25,7 +25,7 @@ import torch
 from safetensors.torch import load_file
 from tqdm import tqdm
 
-from pave_core.features import Features
+from pave_core.features import Features, Targets, concat_targets
 from pave_core.models.actor import WEIGHTS_FILE, ActorBatch, WorldActionActor, parameter_counts, save_actor
 from pave_core.models.config import ActorConfig
 from pave_core.models.seeding import ActorSeeds
@@ -46,7 +46,7 @@ PREDICTIVE_ONLY = "predictive-only"
 class TrainingSet:
     current: torch.Tensor  # (F, N_v, d_v) float16, cached E(o_t)
     shifted: torch.Tensor | None  # (F, K, N_v, d_v) float16, E of K shifted copies of o_t, or None
-    targets: torch.Tensor  # (P, N_v, d_v) float16, cached E_pair
+    targets: Targets  # (P, N_v, d_v): cached E_pair, float16, or formed from frames when gathered
     chunks: torch.Tensor  # (F, H, 7) normalised action chunks
     chunk_mask: torch.Tensor  # (F, H) bool, m^a
     proprio: torch.Tensor  # (F, 9) normalised
@@ -160,7 +160,7 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
     return TrainingSet(
         current=torch.cat([p["current"] for p in pieces]),
         shifted=None if pieces[0]["shifted"] is None else torch.cat([p["shifted"] for p in pieces]),
-        targets=torch.cat([part.features.targets for part in parts]),
+        targets=concat_targets([part.features.targets for part in parts]),
         chunks=torch.from_numpy(chunks.astype(np.float32)), chunk_mask=torch.from_numpy(mask),
         proprio=torch.from_numpy((cat("proprio") - normalizer.proprio_mean) / normalizer.proprio_std),
         local_row=torch.from_numpy(cat("local_row")), mh_rows=torch.from_numpy(cat("mh_rows")),

@@ -9,7 +9,7 @@ import yaml
 from pydantic import ValidationError
 
 from pave_core.config import ActorParams, compose_params_yaml, parse_params
-from pave_core.models import ActorConfig, FrozenVisualEncoder, WorldActionActor
+from pave_core.models import ActorConfig, WorldActionActor, frozen_encoder
 from pave_core.models.config import actor_config_from_params
 from stages.actor import actor_config
 
@@ -38,7 +38,7 @@ PATCH_8 = actor_config_from_params("tiny", **TARGETS, patch_size=8)
 def test_a_smaller_patch_gives_four_times_the_visual_tokens_end_to_end(config, actor, batch):
     assert (config.encoder.patch_size, config.encoder.num_visual_tokens) == (8, 128)
     frames = torch.zeros(1, 64, 64, 3, dtype=torch.uint8)
-    assert FrozenVisualEncoder(config.encoder).encode_current(frames, frames).shape == (1, 128, 64)
+    assert frozen_encoder(config.encoder).encode_current(frames, frames).shape == (1, 128, 64)
     assert batch["current_tokens"].shape[1] == 128
     assert torch.isfinite(actor.forward_train(batch)["loss"])
 

@@ -1,4 +1,5 @@
-"""Frozen V-JEPA 2 visual encoder E and the paired transition target E_pair (paper eq. 4)."""
+"""Frozen V-JEPA 2 visual encoder E and the paired transition target E_pair (paper eq. 4): a video
+encoder, so E_pair encodes the two frames as one two-frame clip."""
 
 from __future__ import annotations
 
@@ -10,14 +11,8 @@ import torch
 from torch import Tensor, nn
 from transformers import VJEPA2Config, VJEPA2Model
 
-from pave_core.models.config import EncoderConfig, require_matching
-
-# (global / agentview image, wrist image), each uint8 (B, H, W, 3).
-Views = tuple[Tensor, Tensor]
-
-# V-JEPA 2's own video processor normalises with the ImageNet statistics after scaling to [0, 1].
-_IMAGENET_MEAN = (0.485, 0.456, 0.406)
-_IMAGENET_STD = (0.229, 0.224, 0.225)
+from pave_core.models.config import VJEPA2EncoderConfig, require_matching
+from pave_core.models.encoders.base import FrozenVisualEncoder, Views
 
 # Config keys that only V-JEPA 2.1 checkpoints carry (transformers PR #45497, not in this release),
 # and the names 2.1 checkpoints go by. Installed transformers would load such a checkpoint with the
@@ -56,7 +51,7 @@ def check_vjepa2_checkpoint(local_dir: str | Path) -> None:
         raise ValueError(f"{local_dir} is not a V-JEPA 2 checkpoint (model_type={raw.get('model_type')!r})")
 
 
-def _build_vit(cfg: EncoderConfig, load_pretrained: bool) -> nn.Module:
+def _build_vit(cfg: VJEPA2EncoderConfig, load_pretrained: bool) -> nn.Module:
     if cfg.pretrained_path is None or not load_pretrained:
         return VJEPA2Model(cfg.to_hf()).encoder
     check_vjepa2_checkpoint(cfg.pretrained_path)
@@ -68,37 +63,20 @@ def _build_vit(cfg: EncoderConfig, load_pretrained: bool) -> nn.Module:
     return model.encoder
 
 
-class FrozenVisualEncoder(nn.Module):
+class VJEPA2Encoder(FrozenVisualEncoder):
     """Frozen V-JEPA 2 ViT: per-view unpooled patch tokens, global view first, then wrist."""
 
-    def __init__(self, cfg: EncoderConfig, load_pretrained: bool = True) -> None:
-        super().__init__()
-        self.cfg = cfg
+    def __init__(self, cfg: VJEPA2EncoderConfig, load_pretrained: bool = True) -> None:
+        super().__init__(cfg)
         # Only VJEPA2Model.encoder is kept: PAVE never runs V-JEPA's masked-latent predictor, and
         # keeping it would inflate the online parameter count.
         self.vit = _build_vit(cfg, load_pretrained)
-        self.vit.requires_grad_(False)
-        self.register_buffer("mean", torch.tensor(_IMAGENET_MEAN).view(1, 1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(_IMAGENET_STD).view(1, 1, 3, 1, 1), persistent=False)
-        self.eval()
-
-    def train(self, mode: bool = True) -> FrozenVisualEncoder:
-        # Frozen means frozen: an outer actor.train() must not switch on drop-path / dropout here.
-        return super().train(False)
+        self._freeze()
 
     def _clip(self, first: Tensor, second: Tensor) -> Tensor:
         """uint8 (B,H,W,3) x2 -> normalised float clip (B, 2, 3, H, W) as VJEPA2Model expects."""
-        for image in (first, second):
-            if image.dtype != torch.uint8 or image.ndim != 4 or image.shape[-1] != 3:
-                raise ValueError(f"expected uint8 images of shape (B, H, W, 3), got {image.dtype} {tuple(image.shape)}")
-            if image.shape[1] != self.cfg.crop_size or image.shape[2] != self.cfg.crop_size:
-                raise ValueError(
-                    f"image size {tuple(image.shape[1:3])} differs from the encoder's crop_size "
-                    f"{self.cfg.crop_size}; V-JEPA 2's RoPE grid would be wrong. Resize the images or "
-                    "set EncoderConfig.crop_size."
-                )
-        clip = torch.stack([first, second], dim=1).permute(0, 1, 4, 2, 3)
-        return (clip.to(self.mean.dtype) / 255.0 - self.mean) / self.std
+        self.check_views(first, second)
+        return self.normalise(torch.stack([first, second], dim=1).permute(0, 1, 4, 2, 3))
 
     @torch.no_grad()
     def _encode_views(self, first: Views, second: Views) -> Tensor:
