@@ -22,10 +22,31 @@ stages:
     outs:
       - data/demo
 
+  # The frozen encoder, prepared once: a seeded random init, a local folder, or the weights a
+  # package ships (model.encoder_weights), with their source (package, version, sha256) recorded.
+  weights:
+    cmd: pave-stage weights
+    deps:
+      - stages/weights.py
+      - stages/common.py
+      - pave_core/weights.py
+      - pave_core/features.py
+      - pave_core/targets.py
+      - pave_core/models
+      - pave_core/sim/tasks.py
+      - pave_core/artifacts.py
+      - pave_core/config.py
+      - pave_core/episodes
+    params:
+      - model
+    outs:
+      - data/r0/weights
+
   encode_demo:
     cmd: pave-stage encode --round 0
     deps:
       - data/demo
+      - data/r0/weights
       - stages/encode.py
       - stages/common.py
       - pave_core/features.py

@@ -18,8 +18,11 @@ collect_demo:
   workers: 2
 model:
   preset: tiny
+  encoder: vjepa2
   encoder_path: null
   backbone_path: null
+  encoder_weights: null
+  encoder_image_size: null
   init_seed: 0
   patch_size: null
 targets:

@@ -19,7 +19,7 @@ from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.config import ActorConfig, actor_config_from_params
 from pave_core.normalizer import Normalizer
 from pave_core.train.actor import TrainingPart, build_training_set, curriculum_weights, train_actor
-from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
+from stages.common import DATA_ROOT, StageError, artifact_dir, encoder_choice, existing_output, stage_params
 
 READS = ("model", "actor")
 TRAIN_LOG_FILE = "train_log.parquet"
@@ -32,8 +32,8 @@ def expert_demonstrations(frame: dict) -> str | None:
 def actor_config(params: Params, demos: Artifact) -> ActorConfig:
     """The model of params.model/params.actor, with the target offsets the features were made with."""
     config = actor_config_from_params(
-        params.model.preset, encoder_path=params.model.encoder_path, backbone_path=params.model.backbone_path,
-        patch_size=params.model.patch_size, local_offset=demos.meta["local_offset"], fractions=tuple(demos.meta["fractions"]),
+        params.model.preset, **encoder_choice(params.model), backbone_path=params.model.backbone_path,
+        local_offset=demos.meta["local_offset"], fractions=tuple(demos.meta["fractions"]),
         lambda_local=params.actor.lambda_local, lambda_mh=params.actor.lambda_mh,
         use_vision=params.actor.use_vision, action_expert_layers=params.actor.action_expert_layers,
         action_expert_width=params.actor.action_expert_width, lora_rank=params.actor.lora_rank)

@@ -99,6 +99,15 @@ def evaluate(round: int = ROUND, params: Path = PARAMS,
 
 @app.command()
 @one_line_errors
+def weights(params: Path = PARAMS) -> None:
+    """Prepare the frozen encoder's weights once (data/r0/weights): random init, local folder or a package's."""
+    from stages.weights import run
+
+    typer.echo(run(params))
+
+
+@app.command()
+@one_line_errors
 def report(params: Path = PARAMS) -> None:
     """Write data/report/report.md and plots from the artifacts of rounds 0..rounds."""
     from stages.report import run

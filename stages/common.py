@@ -9,7 +9,7 @@ from typing import Callable, Sequence
 import typer
 
 from pave_core.artifacts import Artifact, ArtifactError, open_artifact
-from pave_core.config import ConfigError, Params, config_hash, load_params
+from pave_core.config import ConfigError, ModelParams, Params, config_hash, load_params
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, MissingImagesError
 from pave_core.episodes.splits import SplitIsolationError
 
@@ -26,7 +26,7 @@ class StageError(RuntimeError):
 
 def artifact_dir(kind: str, round: int, data_root: Path = DATA_ROOT, blind: bool = False) -> Path:
     """The data layout: data/demo holds the demonstrations, data/r<R>/<kind> everything else
-    (rollouts, features, actor, pool, critic, advantages, labels, eval, media, metrics.json), and
+    (weights, rollouts, features, actor, pool, critic, advantages, labels, eval, media, metrics.json), and
     data/blind/<kind> the blind control's actor, eval, media and metrics.json (a base actor: round 0)."""
     if blind:
         if round != 0:
@@ -53,6 +53,13 @@ def one_line_errors(command: Callable) -> Callable:
             raise typer.Exit(code=2) from None
 
     return wrapper
+
+
+def encoder_choice(model: ModelParams) -> dict:
+    """params.model's encoder choices, as ``encoder_from_params`` and ``actor_config_from_params``
+    take them (the weights, encode and actor stages must derive the same encoder config)."""
+    return {"encoder": model.encoder, "encoder_path": model.encoder_path,
+            "encoder_image_size": model.encoder_image_size, "patch_size": model.patch_size}
 
 
 def stage_params(params_file: Path, reads: Sequence[str]) -> tuple[Params, str]:

@@ -1,7 +1,7 @@
 """encode: frozen features and paired targets of a collection's episodes (data/r<R>/features).
 
-Round 0 builds the frozen encoder (local weights, or a seeded random init) and encodes the demos;
-round r >= 1 encodes only that round's new rollouts with the very same encoder weights."""
+Round 0 encodes the demos with the frozen encoder the weights stage prepared (data/r0/weights); round
+r >= 1 encodes only that round's new rollouts with the very same encoder weights."""
 
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ from pathlib import Path
 import torch
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.config import config_hash
 from pave_core.episodes.manifest import read_manifest
-from pave_core.features import ENCODER_FILE, build_encoder, encode_collection, load_encoder
-from pave_core.models.config import actor_config_from_params, encoder_config
+from pave_core.features import ENCODER_FILE, encode_collection, load_encoder
+from pave_core.models.config import encoder_config
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, stage_params
 
 READS = ("model", "targets", "encode")
@@ -28,18 +29,16 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     rows = list(read_manifest(collection, "demo" if round == 0 else "evolution").iter_rows(named=True))
     inputs = [collection]
     if round == 0:
-        config = actor_config_from_params(params.model.preset, encoder_path=params.model.encoder_path,
-                                          patch_size=params.model.patch_size, local_offset=params.targets.local_offset,
-                                          fractions=tuple(params.targets.fractions))
-        encoder_cfg = config.encoder
-        encoder = build_encoder(encoder_cfg, params.model.init_seed)
+        base = open_artifact(artifact_dir("weights", 0, data_root), kind="weights")
+        if base.config_hash != config_hash(params, ("model",)):  # what the weights stage hashes
+            raise StageError(f"{base.path}: prepared from other model params; rerun the pipeline")
     else:
         base = open_artifact(artifact_dir("features", 0, data_root), kind="features")
         if base.config_hash != chash:
             raise StageError(f"{base.path}: encoded with other model/targets params; rerun the pipeline")
-        encoder_cfg = encoder_config(base.meta["encoder"])
-        encoder = load_encoder(encoder_cfg, base.file(ENCODER_FILE))
-        inputs.append(base)
+    encoder_cfg = encoder_config(base.meta["encoder"])
+    encoder = load_encoder(encoder_cfg, base.file(ENCODER_FILE))
+    inputs.append(base)
     with ArtifactWriter(dest, kind="features", stage="encode", round=round, config_hash=chash,
                         inputs=inputs, policy_version=collection.meta["policy_version"],
                         extra={"encoder": encoder_cfg.model_dump(), "local_offset": params.targets.local_offset,

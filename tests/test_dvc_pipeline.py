@@ -18,7 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DVC_YAML = yaml.safe_load((ROOT / "dvc.yaml").read_text())
 # dvc.yaml stage -> (stage module, the attribute naming the params sections its run() hashes)
 STAGES = {
-    "collect_demo": ("stages.collect", "READS"), "encode_demo": ("stages.encode", "READS"),
+    "collect_demo": ("stages.collect", "READS"), "weights": ("stages.weights", "READS"),
+    "encode_demo": ("stages.encode", "READS"),
     "base_actor": ("stages.actor", "READS"), "pool_base": ("stages.pool", "READS"),
     "evaluate_base": ("stages.evaluate", "READS"), "blind_actor": ("stages.actor", "READS"),
     "evaluate_blind": ("stages.evaluate", "READS"), "collect": ("stages.rollouts", "READS"),
