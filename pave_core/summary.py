@@ -12,6 +12,16 @@ from pave_core.artifacts import ARTIFACT_FILE, Artifact, ArtifactError, find_art
 from pave_core.episodes.mcap_episode import read_episode
 
 
+def _source(meta: dict) -> str:
+    """Where the weights of a weights artifact came from (pave_core/weights.py), in one phrase."""
+    (kind, record), = meta["source"].items()
+    if kind == "random_init":
+        return f"random init (init_seed {record['init_seed']})"
+    if kind == "local":
+        return f"local folder {record['path']}"
+    return f"{record['package']} {record['version']} {record['file']} sha256={record['sha256'][:12]}"
+
+
 def lineage_lines(artifact: Artifact, depth: int = 0, seen: set[str] | None = None) -> list[str]:
     """The artifact and, indented below it, the artifacts it was derived from, recursively."""
     seen = set() if seen is None else seen
@@ -19,7 +29,8 @@ def lineage_lines(artifact: Artifact, depth: int = 0, seen: set[str] | None = No
     pad = "  " * depth
     lines = [f"{pad}{artifact.path}  kind={meta['kind']} stage={meta['stage']} round={meta['round']} "
              f"hash={artifact.hash[:12]} config={meta['config_hash'][:12]} "
-             f"policy={meta['policy_version']} pave={meta['package_version']}"]
+             f"policy={meta['policy_version']} pave={meta['package_version']}"
+             + (f" source={_source(meta)}" if "source" in meta else "")]
     for record in meta["inputs"]:
         if record["hash"] in seen:
             continue

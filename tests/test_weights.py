@@ -15,6 +15,7 @@ from pave_core.episodes.manifest import read_manifest
 from pave_core.features import ENCODER_FILE, FEATURES_FILE, build_encoder, encode_collection
 from pave_core.models.config import ActorConfig
 from pave_core.models.encoders import shipped
+from pave_core.summary import describe
 from stages import encode, weights
 from stages.common import StageError
 from tests.fake_weights import TINY_DINOV2, fake_distribution, tiny_dinov2_onnx
@@ -73,6 +74,7 @@ def test_shipped_weights_record_their_package_and_a_changed_file_changes_everyth
         "sha256": sha256_file(fake_package)}}
     assert first_weights.meta["encoder"]["kind"] == "dinov2" and first_weights.meta["encoder"]["pretrained_path"] is None
     assert first.meta["encoder"] == first_weights.meta["encoder"]
+    assert f"source=fakeweights 0.1.0 fakeweights/model.onnx sha256={sha256_file(fake_package)[:12]}" in describe(first.path)
     tensors = load_file(first.file(FEATURES_FILE))
     assert "pairs" in tensors and "targets" not in tensors  # a single-image encoder stores frames only
 
