@@ -23,6 +23,7 @@ model:
   backbone_path: null
   encoder_weights: null
   encoder_image_size: null
+  encoder_layers: null
   init_seed: 0
   patch_size: null
 targets:

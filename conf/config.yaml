@@ -43,6 +43,8 @@ model:
   # Side a single-image encoder resizes the 64 px views to (dinov2: a multiple of 14; 56 = 4x4
   # tokens per view, 112 = 8x8); null keeps the preset's (tiny: 56).
   encoder_image_size: null
+  # Blocks of a dinov2 encoder that run, the first ones (then its final layer norm); null: all.
+  encoder_layers: null
   # Seed of every frozen part drawn at random: the encoder when no weights are given, the
   # projector, the Qwen base and its token embeddings (actor.seed draws only the trainable parts).
   init_seed: 0

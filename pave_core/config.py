@@ -154,6 +154,9 @@ class ModelParams(_Section):
     encoder_image_size: int | None = Field(default=None, ge=14, le=1024, description=(
         "Side a single-image encoder resizes the views to (dinov2: a multiple of 14; 56 = 4x4 tokens per "
         "view, 112 = 8x8); null keeps the preset's (tiny: 56)."))
+    encoder_layers: int | None = Field(default=None, ge=1, description=(
+        "Blocks of a dinov2 encoder that run (the first ones, then its final layer norm); null runs all. "
+        "Middle layers keep more of where objects are and cost less online (docs/encoders.md)."))
     backbone_path: str | None = Field(default=None, description="Local Qwen2(.5) weights directory.")
     init_seed: int = Field(default=0, description=(
         "Seed of every frozen part drawn at random: the encoder without local weights, the projector, "

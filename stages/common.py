@@ -59,7 +59,8 @@ def encoder_choice(model: ModelParams) -> dict:
     """params.model's encoder choices, as ``encoder_from_params`` and ``actor_config_from_params``
     take them (the weights, encode and actor stages must derive the same encoder config)."""
     return {"encoder": model.encoder, "encoder_path": model.encoder_path,
-            "encoder_image_size": model.encoder_image_size, "patch_size": model.patch_size}
+            "encoder_image_size": model.encoder_image_size, "encoder_layers": model.encoder_layers,
+            "patch_size": model.patch_size}
 
 
 def stage_params(params_file: Path, reads: Sequence[str]) -> tuple[Params, str]:

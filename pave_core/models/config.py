@@ -125,11 +125,17 @@ class Dinov2EncoderConfig(_EncoderBase):
     # The side DINOv2's position embeddings were trained at (518 px: 37x37 patches, every released
     # checkpoint); Dinov2Model interpolates them to the image_size grid.
     position_image_size: int = 518
+    # Blocks run: the first `layers` of the checkpoint's, then its final layer norm; None runs all.
+    # A middle layer's tokens keep more of where things are than the last one's, and cost less
+    # online (docs/encoders.md, "Measured").
+    layers: int | None = None
 
     @model_validator(mode="after")
     def _check(self) -> Dinov2EncoderConfig:
         if self.image_size % self.patch_size:
             raise ValueError(f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}")
+        if self.layers is not None and not 1 <= self.layers <= self.num_hidden_layers:
+            raise ValueError(f"layers {self.layers} is not between 1 and num_hidden_layers {self.num_hidden_layers}")
         return self
 
     @property
@@ -324,6 +330,7 @@ def encoder_from_params(
     encoder: str = "vjepa2",
     encoder_path: str | None = None,
     encoder_image_size: int | None = None,
+    encoder_layers: int | None = None,
     patch_size: int | None = None,
 ) -> EncoderConfig:
     """The preset's encoder of the ``encoder`` family with the pipeline's choices applied; a size
@@ -332,11 +339,11 @@ def encoder_from_params(
     fields["pretrained_path"] = encoder_path
     if patch_size is not None:
         fields["patch_size"] = patch_size
-    if encoder_image_size is not None:
-        if "image_size" not in fields:
-            raise ValueError(f"encoder {encoder} runs at the camera resolution (sim.image_size); "
-                             "encoder_image_size applies to single-image encoders, which resize")
-        fields["image_size"] = encoder_image_size
+    for field, value in (("image_size", encoder_image_size), ("layers", encoder_layers)):
+        if value is not None:
+            if field not in fields:
+                raise ValueError(f"encoder {encoder} has no {field} to set (encoder_{field} applies to dinov2)")
+            fields[field] = value
     return encoder_config(fields)
 
 
@@ -346,6 +353,7 @@ def actor_config_from_params(
     encoder: str = "vjepa2",
     encoder_path: str | None = None,
     encoder_image_size: int | None = None,
+    encoder_layers: int | None = None,
     backbone_path: str | None = None,
     local_offset: int,
     fractions: tuple[float, ...],
@@ -362,7 +370,8 @@ def actor_config_from_params(
     base = ActorConfig.paper() if preset == "paper" else ActorConfig.tiny()
     fields = base.model_dump()
     fields["encoder"] = encoder_from_params(preset, encoder=encoder, encoder_path=encoder_path,
-                                            encoder_image_size=encoder_image_size, patch_size=patch_size).model_dump()
+                                            encoder_image_size=encoder_image_size, encoder_layers=encoder_layers,
+                                            patch_size=patch_size).model_dump()
     fields["backbone"]["pretrained_path"] = backbone_path
     if lora_rank is not None:
         fields["backbone"].update(lora_rank=lora_rank, lora_alpha=2.0 * lora_rank)

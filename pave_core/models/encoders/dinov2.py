@@ -35,11 +35,14 @@ def _build_dinov2(cfg: Dinov2EncoderConfig, load_pretrained: bool) -> Dinov2Mode
 
 
 class Dinov2Encoder(FrameEncoder):
-    """Frozen DINOv2 ViT: the patch tokens of the last layer (after its layer norm), per view."""
+    """Frozen DINOv2 ViT: the patch tokens of its last block run (``cfg.layers``), after the final
+    layer norm, per view."""
 
     def __init__(self, cfg: Dinov2EncoderConfig, load_pretrained: bool = True) -> None:
         super().__init__(cfg)
         self.vit = _build_dinov2(cfg, load_pretrained)
+        if cfg.layers is not None:  # the blocks after it are never run, so they are not kept either
+            del self.vit.encoder.layer[cfg.layers:]
         self._freeze()
 
     def encode_frames(self, pixels: Tensor) -> Tensor:
