@@ -36,8 +36,8 @@ UNITS = {"demo": "expert step", "rollout": "rollout step", "evaluation": "evalua
 
 def dvc_stage(command: str, round: int, blind: bool = False) -> str:
     """The dvc.yaml stage a `pave-stage COMMAND --round R [--blind]` call runs."""
-    if command == "report":
-        return "report"
+    if command in ("report", "weights"):  # one stage each, in no round
+        return command
     if blind:
         return {"actor": "blind_actor", "evaluate": "evaluate_blind"}[command]
     if round == 0:

@@ -12,8 +12,9 @@ from stages import plan
 def test_dvc_stage_names():
     assert [plan.dvc_stage("collect", 0), plan.dvc_stage("collect", 2), plan.dvc_stage("actor", 0, blind=True),
             plan.dvc_stage("evaluate", 0), plan.dvc_stage("evaluate", 0, blind=True), plan.dvc_stage("report", 0),
-            plan.dvc_stage("conditions", 1)] == \
-        ["collect_demo", "collect@2", "blind_actor", "evaluate_base", "evaluate_blind", "report", "conditions@1"]
+            plan.dvc_stage("conditions", 1), plan.dvc_stage("weights", 0)] == \
+        ["collect_demo", "collect@2", "blind_actor", "evaluate_base", "evaluate_blind", "report", "conditions@1",
+         "weights"]
 
 
 def test_work_is_episodes_times_measured_lengths_capped_at_the_horizon():
