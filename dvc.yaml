@@ -41,6 +41,8 @@ stages:
       - pave_core/artifacts.py
       - pave_core/config.py
       - pave_core/episodes
+      - pave_core/runtime.py
+      - pave_core/distributed.py
     params:
       - model
     outs:

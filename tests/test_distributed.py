@@ -16,7 +16,7 @@ from pave_core.artifacts import ArtifactWriter, open_artifact
 from pave_core.config import ActorParams, ModelParams, Params
 from pave_core.distributed import World, current_world, launch, process_group
 from pave_core.features import ENCODER_FILE, load_features
-from pave_core.models.config import EncoderConfig
+from pave_core.models.config import VJEPA2EncoderConfig
 from pave_core.models.critic import CriticConfig
 from pave_core.train.actor import TrainingPart, build_training_set, train_actor
 from pave_core.train.critic import train_critic
@@ -49,7 +49,7 @@ def _train(features_dir: str, out_dir: str) -> None:
 def features_dir(encoded, tmp_path_factory):  # noqa: F811
     root = tmp_path_factory.mktemp("ddp") / "data" / "r0"
     with ArtifactWriter(root / "features", kind="features", stage="encode", round=0, config_hash="c",
-                        extra={"encoder": EncoderConfig().model_dump(), "local_offset": 2,
+                        extra={"encoder": VJEPA2EncoderConfig().model_dump(), "local_offset": 2,
                                "fractions": [0.5, 1.0]}) as tmp:
         for f in encoded[3].iterdir():
             (tmp / f.name).write_bytes(f.read_bytes())
