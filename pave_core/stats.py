@@ -37,8 +37,9 @@ class PairedDifference:
 
     @property
     def z(self) -> float:
-        """The difference in standard errors (nan when the error is unknown or 0)."""
-        return self.mean / self.se if self.se and math.isfinite(self.se) else float("nan")
+        """The difference in standard errors (nan when the error is unknown or 0, where seeds whose
+        differences agree leave only rounding error: no ratio to trust)."""
+        return self.mean / self.se if math.isfinite(self.se) and self.se > 1e-9 else float("nan")
 
 
 def paired_difference(a: Mapping[Hashable, float], b: Mapping[Hashable, float],

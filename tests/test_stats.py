@@ -37,3 +37,13 @@ def test_paired_difference_clustered_by_seed():
         paired_difference(a, {**b, (9, 9): 0})
     single = paired_difference({1: 1, 2: 0}, {1: 0, 2: 0}, {1: "s", 2: "s"})
     assert math.isnan(single.se) and math.isnan(single.z)
+
+
+def test_seeds_with_equal_differences_give_no_ratio_of_standard_errors():
+    # two seeds, each 3 states; both seeds' differences are exactly +1/3: the clustered SE is 0 up to
+    # rounding, and the ratio must not be a huge number made of that rounding
+    a = {(s, i): float(i == 0) for s in (0, 1) for i in range(3)}
+    b = {k: 0.0 for k in a}
+    d = paired_difference(a, b, {k: k[0] for k in a})
+    assert d.mean == pytest.approx(1 / 3) and d.se == pytest.approx(0.0, abs=1e-12)
+    assert math.isnan(d.z)
