@@ -20,7 +20,6 @@ frozen features. Writes JSON (default benchmarks/results/actor.json).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import tempfile
@@ -43,6 +42,7 @@ from pave_core.policy import load_policy
 from pave_core.train.actor import make_tokenizer
 
 from probing import expert_frames, ridge_probe
+from results_file import write_results
 
 
 class _Observation:
@@ -178,9 +178,7 @@ def main() -> None:
                "training": training_throughput(args.train_steps, batch_size=32),
                "probe": linear_probe(args.probe_episodes),
                "loadavg": os.getloadavg()}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(json.dumps(results, indent=2))
+    write_results(args.out, results)
 
 
 if __name__ == "__main__":

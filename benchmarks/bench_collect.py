@@ -30,13 +30,14 @@ Usage:
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import os
 import platform
 import sys
 import time
 from pathlib import Path
+
+from results_file import write_results
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "collect.json"
@@ -310,9 +311,7 @@ def main(argv=None) -> int:
     result["total_wall_s"] = round(time.perf_counter() - t0, 1)
     result["machine"]["loadavg_at_end"] = [round(x, 2) for x in os.getloadavg()]
 
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {args.out} ({result['total_wall_s']} s)")
+    write_results(args.out, result)
     return 0
 
 

@@ -27,6 +27,8 @@ from pave_core.models.config import ActorConfig
 from pave_core.normalizer import Normalizer
 from pave_core.train.actor import TrainingSet, train_actor
 
+from results_file import write_results
+
 
 def synthetic_set(config: ActorConfig, anchors: int = 256) -> TrainingSet:
     g = torch.Generator().manual_seed(0)
@@ -78,9 +80,7 @@ def main() -> None:
         "updates_per_s": {"one_process": round(args.updates / one["seconds"], 2),
                           "two_ranks": round(args.updates / two["seconds"], 2)},
         "two_over_one": round(one["seconds"] / two["seconds"], 2), "load_average_end": os.getloadavg()})
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(json.dumps(report, indent=2))
+    write_results(args.out, report)
 
 
 if __name__ == "__main__":

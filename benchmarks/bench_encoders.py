@@ -30,7 +30,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import tempfile
@@ -51,6 +50,7 @@ from pave_core.weights import prepare_encoder
 
 from bench_actor import _Observation, _saved_actor
 from probing import cached_expert_frames, probe_by_data_size, ridge_probe
+from results_file import write_results
 
 
 @dataclass(frozen=True)
@@ -242,9 +242,7 @@ def main() -> None:
     if "latency" not in args.skip:
         results["latency"] = latency([n for n in VARIANTS if n in args.only], args.calls, warmup=20)
     results["loadavg_after"] = os.getloadavg()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(json.dumps(results, indent=2))
+    write_results(args.out, results)
 
 
 if __name__ == "__main__":

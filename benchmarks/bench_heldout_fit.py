@@ -47,6 +47,8 @@ from pave_core.policy import Policy, load_policy
 from pave_core.sim.tasks import get_task
 from pave_core.train.actor import TrainingPart, TrainingSet, build_training_set
 
+from results_file import write_results
+
 CONFIG_HASH = "bench-heldout-fit"
 
 
@@ -163,8 +165,7 @@ def main() -> None:
             results["actors"][name][set_name] = score(policy, data, tasks[set_name], args.draws, args.execute,
                                                       args.seed)
             print(name, set_name, json.dumps(results["actors"][name][set_name]), flush=True)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    write_results(args.out, results)
 
 
 if __name__ == "__main__":

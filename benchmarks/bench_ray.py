@@ -12,7 +12,6 @@ Usage: MUJOCO_GL=egl python benchmarks/bench_ray.py --out benchmarks/results/ray
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import tempfile
 import time
@@ -25,6 +24,8 @@ from pave_core.episodes.manifest import MANIFEST_FILE
 from pave_core.episodes.splits import init_state_ids
 from pave_core.ray_backend import RayBackend
 from pave_core.sim.tasks import get_task
+
+from results_file import write_results
 
 
 def run(dest: Path, jobs, workers: int, backend: RayBackend | None) -> dict:
@@ -71,9 +72,7 @@ def main() -> None:
         report["byte_identical_to_local"] = same_bytes(root / "ray_2", root / "local_2") and \
             same_bytes(root / "ray_1", root / "local_2")
     report["load_average_end"] = os.getloadavg()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(json.dumps(report, indent=2))
+    write_results(args.out, report)
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ from pave_core.policy import Policy, load_policy
 from pave_core.sim.tasks import get_task
 
 from probing import ExpertFrames, expert_frames, ridge_probe
+from results_file import write_results
 
 
 def _swap_partners(frames: ExpertFrames, rng: np.random.Generator) -> np.ndarray:
@@ -118,8 +119,7 @@ def main() -> None:
     for name, policy in actors.items():
         results["actors"][name] = readout(policy, frames, instruction, tokens, partner, args.execute, args.seed)
         print(name, json.dumps(results["actors"][name]), flush=True)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    write_results(args.out, results)
 
 
 if __name__ == "__main__":
