@@ -40,7 +40,7 @@ run: install
 	dvc repro
 
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist worksteal
 
 # The whole pipeline on the smoke profile, in its own DVC workspace data/smoke (minutes).
 smoke: install

@@ -165,6 +165,7 @@ def _ran_stages(stdout: str) -> set[str]:
 
 
 @pytest.mark.sim
+@pytest.mark.slow
 def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tmp_path):
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MUJOCO_GL": "egl"}
     work = tmp_path / "smoke"
