@@ -29,7 +29,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pave_core.artifacts import Artifact, ArtifactWriter, sha256_file, sha256_json, write_bytes_atomic
-from pave_core.episodes.manifest import MANIFEST_FILE, write_manifest
+from pave_core.episodes.manifest import MANIFEST_FILE, manifest_row, write_manifest
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, EpisodeMeta, EpisodeWriter, read_episode
 from pave_core.ray_backend import RayBackend, TaskLost, ray_map
 from pave_core.sim.env import make_env
@@ -409,10 +409,7 @@ def collect_to_artifact(
         for meta in metas:
             name = f"{EPISODES_DIR}/{meta.episode_id}.mcap"
             os.link(staging / name, tmp / name)
-            rows.append({**{k: getattr(meta, k) for k in (
-                "episode_id", "task", "instruction", "init_state_id", "split", "round",
-                "policy_version", "action_source", "outcome", "length")},
-                "file": name, "sha256": sha256_file(tmp / name)})
+            rows.append(manifest_row(meta, name, sha256_file(tmp / name)))
         write_manifest(rows, tmp / MANIFEST_FILE)
     shutil.rmtree(staging)
     return dest

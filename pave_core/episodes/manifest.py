@@ -37,6 +37,12 @@ def write_parquet(table: pa.Table, path: Path, metadata: dict[str, str] | None =
     pq.write_table(table, path, compression="zstd", write_statistics=True)
 
 
+def manifest_row(meta, file: str, sha256: str) -> dict:
+    """The manifest row of one episode (an :class:`~pave_core.episodes.mcap_episode.EpisodeMeta`)
+    stored at ``file`` inside its collection."""
+    return {**{name: getattr(meta, name) for name in MANIFEST_SCHEMA.names[:-2]}, "file": file, "sha256": sha256}
+
+
 def write_manifest(rows: Iterable[dict], path: Path) -> None:
     ordered = sorted(rows, key=lambda row: row["episode_id"])
     write_parquet(pa.Table.from_pylist(ordered, schema=MANIFEST_SCHEMA), path)
