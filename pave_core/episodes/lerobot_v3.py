@@ -469,8 +469,20 @@ class _Source:
             raise self.fail(name, f"unreadable Parquet ({type(err).__name__}: {err})") from None
 
     def tasks(self) -> dict[int, str]:
-        table = self._columns(TASKS_FILE, ["task_index", "task"])
-        return dict(zip(table.column("task_index").to_pylist(), table.column("task").to_pylist()))
+        """task_index -> task string. LeRobot writes the table with pandas, the strings as its index:
+        a column named ``task``, or (an unnamed index, as LeRobot 0.4 writes it) the column the
+        pandas metadata names."""
+        path = self.path(TASKS_FILE)
+        try:
+            schema = pq.read_schema(path)
+        except (pa.ArrowException, OSError) as err:
+            raise self.fail(TASKS_FILE, f"unreadable Parquet ({type(err).__name__}: {err})") from None
+        column = "task"
+        if column not in schema.names and b"pandas" in (schema.metadata or {}):
+            index = json.loads(schema.metadata[b"pandas"]).get("index_columns") or [None]
+            column = index[0] if isinstance(index[0], str) else column
+        table = self._columns(TASKS_FILE, ["task_index", column])
+        return dict(zip(table.column("task_index").to_pylist(), table.column(column).to_pylist()))
 
     def episodes(self) -> list[_SourceEpisode]:
         """meta/episodes, checked: indices 0..N-1, contiguous frame ranges of the stated lengths."""
@@ -618,7 +630,7 @@ class _Source:
         nearest = np.abs(times[:, None] - stamps[None, :]).argmin(1)
         off = np.abs(stamps[nearest] - times)
         if np.any(off > TIMESTAMP_TOLERANCE_S):
-            at = times[off.argmax()]
+            at = times[np.argmax(off > TIMESTAMP_TOLERANCE_S)]  # the first frame missing
             raise self.fail(name, f"episode {episode.index}: no frame at {at:.4f} s (videos/{key}/from_timestamp "
                                   "+ timestamp)")
         return np.stack([decoded[i][1] for i in nearest])

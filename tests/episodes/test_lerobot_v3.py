@@ -23,7 +23,7 @@ SIZE = 16
 def _image(t: int, shift: int) -> np.ndarray:
     """A smooth picture (gradients and a moving square), what a video codec keeps closely."""
     y, x = np.mgrid[0:SIZE, 0:SIZE]
-    image = np.stack([x * 12 + shift, y * 12, np.full_like(x, 90 + 10 * t)], axis=-1)
+    image = np.stack([x * 12 + shift, y * 12, np.full_like(x, 20 + 30 * t)], axis=-1)
     image[2 + t % 8:6 + t % 8, 4:8] = 230
     return np.clip(image, 0, 255).astype(np.uint8)
 
@@ -139,18 +139,37 @@ def _png(image):
     return buffer.getvalue()
 
 
-def _libero_dataset(root, lengths=(4, 3)):
+def _write_video(path, frames):
+    """An MP4 as LeRobot encodes one (PyAV, AV1, yuv420p, a keyframe every 2 frames), at 10 fps."""
+    import av
+
+    path.parent.mkdir(parents=True)
+    with av.open(str(path), "w", format="mp4") as container:
+        stream = container.add_stream("libsvtav1", rate=10, options={"g": "2", "crf": "30", "preset": "11"})
+        stream.width = stream.height = SIZE
+        stream.pix_fmt = "yuv420p"
+        for pts, image in enumerate(frames):
+            frame = av.VideoFrame.from_ndarray(image, format="rgb24")
+            frame.pts = pts
+            container.mux(stream.encode(frame))
+        container.mux(stream.encode())
+
+
+def _libero_dataset(root, lengths=(4, 3), video=False):
     """openpi's LIBERO conversion in miniature, written field by field in the v3 layout: image and
-    wrist_image PNG structs, state 8 (eef pos, axis-angle, gripper), actions 7, fps 10, two tasks."""
+    wrist_image as PNG structs (or, with ``video``, in one MP4 per camera), state 8 (eef pos,
+    axis-angle, gripper), actions 7, fps 10, two tasks; tasks.parquet as LeRobot 0.4 writes it
+    (the task strings in pandas' unnamed index column)."""
     rng = np.random.default_rng(1)
     tasks = ["put the bowl on the plate", "open the drawer"]
-    image = {"dtype": "image", "shape": [SIZE, SIZE, 3], "names": ["height", "width", "channel"]}
+    cameras = {"image": 0, "wrist_image": 60}  # key -> the shift of its pictures
+    image = {"dtype": "video" if video else "image", "shape": [SIZE, SIZE, 3], "names": ["height", "width", "channel"]}
     info = {"codebase_version": "v3.0", "robot_type": "panda", "total_episodes": len(lengths),
             "total_frames": sum(lengths), "total_tasks": 2, "chunks_size": 1000, "data_files_size_in_mb": 100,
             "video_files_size_in_mb": 500, "fps": 10, "splits": {"train": f"0:{len(lengths)}"},
             "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
             "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
-            "features": {"image": image, "wrist_image": image,
+            "features": {**{key: image for key in cameras},
                          "state": {"dtype": "float32", "shape": [8], "names": ["state"]},
                          "actions": {"dtype": "float32", "shape": [7], "names": ["actions"]},
                          **{k: {"dtype": d, "shape": [1], "names": None} for k, d in (
@@ -159,26 +178,37 @@ def _libero_dataset(root, lengths=(4, 3)):
     (root / "meta/episodes/chunk-000").mkdir(parents=True)
     (root / "data/chunk-000").mkdir(parents=True)
     (root / "meta/info.json").write_text(json.dumps(info, indent=4))
-    pq.write_table(pa.table({"task_index": [0, 1], "task": tasks}), root / "meta/tasks.parquet")
+    pandas = {"index_columns": ["__index_level_0__"], "columns": [
+        {"name": n, "field_name": f, "pandas_type": t, "numpy_type": t, "metadata": None}
+        for n, f, t in (("task_index", "task_index", "int64"), (None, "__index_level_0__", "unicode"))]}
+    pq.write_table(pa.table({"task_index": [0, 1], "__index_level_0__": tasks}).replace_schema_metadata(
+        {"pandas": json.dumps(pandas)}), root / "meta/tasks.parquet")
     rows, episodes, quats, start = [], [], [], 0
     for e, length in enumerate(lengths):
         for t in range(length):
             quat = rng.normal(size=4)
             quats.append(quat / np.linalg.norm(quat))
             state = np.concatenate([rng.normal(size=3), _quat2axisangle(quats[-1]), rng.normal(size=2)])
-            rows.append({"image": {"bytes": _png(_image(t, 0)), "path": None},
-                         "wrist_image": {"bytes": _png(_image(t, 60)), "path": None},
-                         "state": state.astype(np.float32).tolist(),
+            images = {} if video else {key: {"bytes": _png(_image(t, shift)), "path": None}
+                                       for key, shift in cameras.items()}
+            rows.append({**images, "state": state.astype(np.float32).tolist(),
                          "actions": rng.uniform(-1, 1, 7).astype(np.float32).tolist(),
                          "timestamp": t / 10, "frame_index": t, "episode_index": e, "index": start + t, "task_index": e % 2})
+        videos = {f"videos/{key}/{name}": value for key in cameras for name, value in (
+            ("chunk_index", 0), ("file_index", 0), ("from_timestamp", start / 10),
+            ("to_timestamp", (start + length) / 10))} if video else {}
         episodes.append({"episode_index": e, "tasks": [tasks[e % 2]], "length": length, "data/chunk_index": 0,
                          "data/file_index": 0, "dataset_from_index": start, "dataset_to_index": start + length,
-                         "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0})
+                         **videos, "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0})
         start += length
+    if video:
+        for key, shift in cameras.items():
+            _write_video(root / f"videos/{key}/chunk-000/file-000.mp4",
+                         [_image(t, shift) for length in lengths for t in range(length)])
     image_type = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
-    schema = pa.schema([("image", image_type), ("wrist_image", image_type), ("state", pa.list_(pa.float32(), 8)),
-                        ("actions", pa.list_(pa.float32(), 7)), ("timestamp", pa.float32()), ("frame_index", pa.int64()),
-                        ("episode_index", pa.int64()), ("index", pa.int64()), ("task_index", pa.int64())])
+    schema = pa.schema(([] if video else [(key, image_type) for key in cameras]) + [
+        ("state", pa.list_(pa.float32(), 8)), ("actions", pa.list_(pa.float32(), 7)), ("timestamp", pa.float32()),
+        ("frame_index", pa.int64()), ("episode_index", pa.int64()), ("index", pa.int64()), ("task_index", pa.int64())])
     pq.write_table(pa.Table.from_pylist(rows, schema=schema), root / "data/chunk-000/file-000.parquet")
     pq.write_table(pa.Table.from_pylist(episodes), root / "meta/episodes/chunk-000/file-000.parquet")
     return rows, np.array(quats)
@@ -202,6 +232,23 @@ def test_a_libero_dataset_imports_as_demonstrations(tmp_path):
     assert artifact.meta["source"]["files"]["data/chunk-000/file-000.parquet"] == \
         sha256_file(tmp_path / "libero/data/chunk-000/file-000.parquet")
     assert artifact.meta["source"]["state_dim"] == 8 and artifact.meta["source"]["fps"] == 10
+
+
+def test_a_libero_video_dataset_imports_within_the_codec_tolerance(tmp_path):
+    rows, _ = _libero_dataset(tmp_path / "libero", video=True)
+    artifact = open_artifact(import_dataset(tmp_path / "libero", tmp_path / "demo"), "collection")
+    manifest = read_manifest(artifact, "demo").sort("init_state_id").to_dicts()
+    second = read_episode(artifact.file(manifest[1]["file"]))  # frames 4..6 of the videos, from 0.4 s
+    np.testing.assert_array_equal(second.actions, np.array([r["actions"] for r in rows[4:6]], np.float32))
+    for view, shift in (("global", 0), ("wrist", 60)):
+        error = np.abs(second.images[view].astype(int) - np.stack([_image(t, shift) for t in range(3)]))
+        assert error.mean() <= 6.0, (view, error.mean())
+    assert "videos/wrist_image/chunk-000/file-000.mp4" in artifact.meta["source"]["files"]
+    _edit_parquet(tmp_path / "libero/meta/episodes/chunk-000/file-000.parquet",
+                  lambda rows: rows[1].update({"videos/image/from_timestamp": 0.45}))  # between two frames
+    with pytest.raises(LeRobotFormatError, match=f"{tmp_path}/libero/videos/image/chunk-000/file-000.mp4: "
+                                                 "episode 1: no frame at 0.4500 s"):
+        import_dataset(tmp_path / "libero", tmp_path / "again")
 
 
 def test_libero_axis_angle_inverts_robosuites(tmp_path):
