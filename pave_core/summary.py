@@ -13,8 +13,11 @@ from pave_core.episodes.mcap_episode import read_episode
 
 
 def _source(meta: dict) -> str:
-    """Where the weights of a weights artifact came from (pave_core/weights.py), in one phrase."""
+    """Where the weights of a weights artifact (pave_core/weights.py), or the episodes of an
+    imported collection (pave_core/episodes/lerobot_v3.py), came from, in one phrase."""
     (kind, record), = meta["source"].items()
+    if kind == "lerobot_v3":
+        return f"LeRobotDataset v3 {record['path']} ({len(record['files'])} files hashed, fps {record['fps']})"
     if kind == "random_init":
         return f"random init (init_seed {record['init_seed']})"
     if kind == "local":

@@ -50,6 +50,7 @@ EPISODES_PATH = f"{EPISODES_DIR}/{CHUNK_FILE}.parquet"
 DATA_PATH = f"data/{CHUNK_FILE}.parquet"
 VIDEO_PATH = "videos/{video_key}/" + CHUNK_FILE + ".mp4"
 EXPORT_KIND = "lerobot-v3"
+SOURCE_KIND = "lerobot_v3"  # an import's record of its source in ARTIFACT.json
 # LeRobot's own default: a data timestamp must be this close to a decoded video frame's.
 TIMESTAMP_TOLERANCE_S = 1e-4
 # Imported demonstrations take ids from the middle of the demo block, clear of the ids collect
@@ -697,8 +698,9 @@ def import_dataset(src: Path | str, out: Path | str, keys: KeyMap = PRESETS["lib
     config_hash = sha256_json({"keys": asdict(keys), "task": task, "id_offset": id_offset, "files": source.files})
     policy_version = f"lerobot-v3:{source.files[INFO_FILE][:12]}"
     records, rows = [], []
-    extra = {"source": {"format": EXPORT_KIND, "path": root.as_posix(), "fps": source.fps, "keys": asdict(keys),
-                        "state_dim": STATE_LAYOUTS[keys.state_layout], "files": source.files}}
+    # ARTIFACT.json's "source" holds one record keyed by its kind, as the weights artifact's does
+    extra = {"source": {SOURCE_KIND: {"path": root.as_posix(), "fps": source.fps, "keys": asdict(keys),
+                                      "state_dim": STATE_LAYOUTS[keys.state_layout], "files": source.files}}}
     artifact = ArtifactWriter(out, kind="collection", stage="import-lerobot", round=0, config_hash=config_hash,
                               policy_version=policy_version, extra=extra)
     with artifact as tmp:

@@ -1,6 +1,7 @@
 """LeRobotDataset v3 import and export: round trips, openpi's LIBERO layout, malformed datasets refused."""
 
 import json
+import shutil
 
 import numpy as np
 import pyarrow as pa
@@ -12,9 +13,10 @@ from pave_core.artifacts import ArtifactWriter, open_artifact, sha256_file
 from pave_core.episodes.lerobot_v3 import (PRESETS, LeRobotFormatError, axisangle_to_quat, export_collection,
                                            import_dataset)
 from pave_core.episodes.manifest import MANIFEST_FILE, manifest_row, read_manifest, write_manifest
-from pave_core.episodes.mcap_episode import EpisodeMeta, EpisodeWriter, read_episode
+from pave_core.episodes.mcap_episode import EpisodeMeta, EpisodeWriter, MissingImagesError, read_episode
 from pave_core.episodes.splits import init_state_ids, split_of
 from pave_core.sim.env import Observation
+from pave_core.summary import describe
 from stages.cli import app
 
 SIZE = 16
@@ -97,13 +99,47 @@ def test_png_export_is_v3_and_imports_back_identical(tmp_path):
     back = import_dataset(dataset, tmp_path / "back", PRESETS["pave"])
     _assert_same_steps(_episodes(collection), _episodes(back))
     artifact = open_artifact(back, "collection")
-    source = artifact.meta["source"]
+    source = artifact.meta["source"]["lerobot_v3"]
     assert source["files"]["meta/info.json"] == sha256_file(dataset / "meta/info.json")
     assert set(source["files"]) == {"meta/info.json", "meta/tasks.parquet", "meta/episodes/chunk-000/file-000.parquet",
                                     "data/chunk-000/file-000.parquet"}
     assert [r["source_episode_index"] for r in artifact.meta["episodes"]] == [0, 1]
+    assert f"source=LeRobotDataset v3 {dataset} (4 files hashed, fps 20)" in describe(back)  # pave-stage show
     for row in read_manifest(artifact, "demo").to_dicts():
         assert split_of(row["init_state_id"]) == "demo" and row["init_state_id"] >= 500_000
+
+
+def _files(root):
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_export_and_import_are_deterministic(tmp_path):
+    collection = _collection(tmp_path / "demo")
+    first, second = (export_collection(collection, tmp_path / name) for name in ("a", "b"))
+    assert _files(first) == _files(second)
+    one, two = (import_dataset(first, tmp_path / name, PRESETS["pave"]) for name in ("one", "two"))
+    assert _files(one) == _files(two)
+
+
+def test_an_episode_without_every_image_is_refused(tmp_path):
+    collection = _collection(tmp_path / "demo")
+    path = next((collection / "episodes").glob("*.mcap"))
+    episode = read_episode(path)
+    writer = EpisodeWriter(tmp_path / "partial.mcap")
+    for t in range(episode.meta.length + 1):
+        images = (episode.images["global"][t], episode.images["wrist"][t]) if t == 0 else (None, None)
+        writer.add_observation(Observation(*images, *np.split(episode.proprio[t], [3, 7]), np.zeros(0)))
+        if t < episode.meta.length:
+            writer.add_step(episode.actions[t], 0.0, False, "policy", "p")
+    writer.finish(episode.meta)
+    with ArtifactWriter(tmp_path / "eval", kind="collection", stage="test", round=0, config_hash="c" * 64) as tmp:
+        (tmp / "episodes").mkdir()
+        shutil.copy(tmp_path / "partial.mcap", tmp / "episodes/e.mcap")
+        write_manifest([manifest_row(episode.meta, "episodes/e.mcap", sha256_file(tmp / "episodes/e.mcap"))],
+                       tmp / MANIFEST_FILE)
+    with pytest.raises(MissingImagesError, match="episodes/e.mcap: has images of 1 of its"):
+        export_collection(tmp_path / "eval", tmp_path / "v3")
+    assert not (tmp_path / "v3").exists()
 
 
 def test_video_export_round_trips_within_the_codec_tolerance(tmp_path):
@@ -229,9 +265,9 @@ def test_a_libero_dataset_imports_as_demonstrations(tmp_path):
     np.testing.assert_array_equal(first.proprio[:, 7:], np.array([r["state"][6:] for r in rows[:4]], np.float32))
     np.testing.assert_array_equal(first.images["wrist"][2], _image(2, 60))
     assert first.success.tolist() == [False, False, True] and first.object_pos.shape == (4, 0)
-    assert artifact.meta["source"]["files"]["data/chunk-000/file-000.parquet"] == \
+    assert artifact.meta["source"]["lerobot_v3"]["files"]["data/chunk-000/file-000.parquet"] == \
         sha256_file(tmp_path / "libero/data/chunk-000/file-000.parquet")
-    assert artifact.meta["source"]["state_dim"] == 8 and artifact.meta["source"]["fps"] == 10
+    assert artifact.meta["source"]["lerobot_v3"]["state_dim"] == 8 and artifact.meta["source"]["lerobot_v3"]["fps"] == 10
 
 
 def test_a_libero_video_dataset_imports_within_the_codec_tolerance(tmp_path):
@@ -243,7 +279,7 @@ def test_a_libero_video_dataset_imports_within_the_codec_tolerance(tmp_path):
     for view, shift in (("global", 0), ("wrist", 60)):
         error = np.abs(second.images[view].astype(int) - np.stack([_image(t, shift) for t in range(3)]))
         assert error.mean() <= 6.0, (view, error.mean())
-    assert "videos/wrist_image/chunk-000/file-000.mp4" in artifact.meta["source"]["files"]
+    assert "videos/wrist_image/chunk-000/file-000.mp4" in artifact.meta["source"]["lerobot_v3"]["files"]
     _edit_parquet(tmp_path / "libero/meta/episodes/chunk-000/file-000.parquet",
                   lambda rows: rows[1].update({"videos/image/from_timestamp": 0.45}))  # between two frames
     with pytest.raises(LeRobotFormatError, match=f"{tmp_path}/libero/videos/image/chunk-000/file-000.mp4: "
