@@ -10,6 +10,7 @@ from pathlib import Path
 import typer
 import yaml
 
+from pave_core.episodes.lerobot_v3 import DEFAULT_ID_OFFSET, DEFAULT_VCODEC, PRESETS
 from stages.common import DATA_ROOT, StageError, artifact_dir, one_line_errors
 from stages.plan import dvc_stage, record_timing
 
@@ -165,19 +166,19 @@ def compose_params(
 def import_lerobot(
     src: Path = typer.Argument(..., help="a LeRobotDataset v3 folder (meta/info.json, data/, videos/)"),
     out: Path = typer.Argument(..., help="the collection artifact to write (must not exist)"),
-    preset: str = typer.Option("libero", help="default keys: libero (openpi's conversion) or pave (our export)"),
+    preset: str = typer.Option("libero", help=f"default keys: {' or '.join(PRESETS)} (openpi's LIBERO, our export)"),
     agentview_key: str = typer.Option(None, help="feature of the global camera (libero: image)"),
     wrist_key: str = typer.Option(None, help="feature of the wrist camera (libero: wrist_image)"),
     state_key: str = typer.Option(None, help="feature of the proprio (libero: state)"),
     action_key: str = typer.Option(None, help="feature of the 7-D action (libero: actions)"),
     state_layout: str = typer.Option(None, help="pave9 (ours) or libero8 (eef pos, axis-angle, gripper qpos 2)"),
     task: str = typer.Option(None, help="task name of every episode (default: the source task string's slug)"),
-    id_offset: int = typer.Option(500_000, min=0, help="first fresh demo init-state id, counted into the demo block"),
+    id_offset: int = typer.Option(DEFAULT_ID_OFFSET, min=0, help="first fresh demo id, counted into the demo block"),
 ) -> None:
     """Import a LeRobotDataset v3 (e.g. LIBERO's demos) as demo episodes + manifest (docs/lerobot.md)."""
     from dataclasses import replace
 
-    from pave_core.episodes.lerobot_v3 import PRESETS, import_dataset
+    from pave_core.episodes.lerobot_v3 import import_dataset
 
     if preset not in PRESETS:
         raise StageError(f"--preset {preset}: known presets are {', '.join(PRESETS)}")
@@ -193,7 +194,7 @@ def export_lerobot(
     episodes: Path = typer.Argument(..., help="a collection artifact, e.g. data/demo"),
     out: Path = typer.Argument(..., help="the LeRobotDataset v3 folder to write (must not exist)"),
     video: bool = typer.Option(False, help="cameras as MP4 videos instead of PNG images in the Parquet"),
-    vcodec: str = typer.Option("libsvtav1", help="video encoder (PyAV's name), with --video"),
+    vcodec: str = typer.Option(DEFAULT_VCODEC, help="video encoder (PyAV's name), with --video"),
 ) -> None:
     """Export a collection as a LeRobotDataset v3 that LeRobot's tools open (docs/lerobot.md)."""
     from pave_core.episodes.lerobot_v3 import export_collection

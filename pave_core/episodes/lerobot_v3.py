@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Iterator
 
+import av
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -122,6 +123,7 @@ def task_slug(instruction: str) -> str:
 
 
 def _png(image: np.ndarray) -> bytes:
+    """PNG bytes (lossless, what LeRobot embeds for image features), fixed settings for fixed bytes."""
     buffer = io.BytesIO()
     Image.fromarray(image).save(buffer, format="PNG", compress_level=6)
     return buffer.getvalue()
@@ -136,6 +138,7 @@ def _image_struct() -> pa.DataType:
 
 
 def _export_features(image_size: int, video: bool, video_info: dict[str, dict]) -> dict:
+    """info.json's features of an export (docs/lerobot.md has the table)."""
     image = {"shape": [image_size, image_size, 3], "names": ["height", "width", "channels"]}
     features = {key: {"dtype": "video" if video else "image", **image, **({"info": video_info[key]} if video else {})}
                 for key in EXPORT_IMAGE_KEYS.values()}
@@ -150,6 +153,7 @@ def _export_features(image_size: int, video: bool, video_info: dict[str, dict]) 
 
 
 def _data_schema(video: bool) -> pa.Schema:
+    """The data Parquet's columns, typed as LeRobot's features become Arrow types."""
     images = [] if video else [(key, _image_struct()) for key in EXPORT_IMAGE_KEYS.values()]
     return pa.schema(images + [
         ("observation.state", _vector_type(9)), ("action", _vector_type(7)), ("next.reward", pa.float32()),
@@ -190,19 +194,19 @@ class _VideoWriter:
     episodes of a file the same way and finds each by its from_timestamp)."""
 
     def __init__(self, path: Path, size: int, vcodec: str) -> None:
-        import av
-
         os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1 prints its whole config per file; errors only
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path, self.frames = path, 0
         self._container = av.open(str(path), "w", format="mp4")
-        self._stream = self._container.add_stream(vcodec, rate=EXPORT_FPS, options=_VIDEO_OPTIONS.get(vcodec, {}))
+        try:
+            self._stream = self._container.add_stream(vcodec, rate=EXPORT_FPS, options=_VIDEO_OPTIONS.get(vcodec, {}))
+        except ValueError as err:  # PyAV's unknown codec, an FFmpeg refusal
+            self._container.close()
+            raise LeRobotFormatError(f"--vcodec {vcodec}: PyAV cannot encode with it ({err})") from None
         self._stream.width = self._stream.height = size
         self._stream.pix_fmt = "yuv420p"
 
     def add(self, images: np.ndarray) -> None:
-        import av
-
         for image in images:
             frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
             frame.pts = self.frames
@@ -263,6 +267,7 @@ def _tasks_table(tasks: list[str]) -> pa.Table:
 
 
 def _json_bytes(value) -> bytes:
+    """JSON as LeRobot writes its meta files (indented, insertion order), ending in a newline."""
     return (json.dumps(value, indent=4, sort_keys=False) + "\n").encode()
 
 
@@ -605,8 +610,6 @@ class _Source:
 
     def _decode_video(self, name: str, times: np.ndarray, key: str, episode: _SourceEpisode) -> np.ndarray:
         """The frames nearest ``times`` (seconds), each within LeRobot's tolerance of one decoded."""
-        import av
-
         path = self.path(name)
         decoded: list[tuple[float, np.ndarray]] = []
         try:
@@ -690,7 +693,10 @@ def import_dataset(src: Path | str, out: Path | str, keys: KeyMap = PRESETS["lib
     tasks = source.tasks()
     episodes = source.episodes()
     exported = _our_export(root)
-    ids = init_state_ids("demo", len(episodes), id_offset)
+    try:
+        ids = init_state_ids("demo", len(episodes), id_offset)
+    except ValueError as err:
+        raise LeRobotFormatError(f"--id-offset {id_offset}: {err}") from None
     for episode in episodes:  # hash every file read before anything is written: the import's identity
         source.path(episode.data_file)
         for name, _ in episode.video_files.values():
