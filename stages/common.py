@@ -13,7 +13,6 @@ import typer
 from pave_core.artifacts import Artifact, ArtifactError, open_artifact
 from pave_core.config import ConfigError, ModelParams, Params, config_hash, load_params
 from pave_core.distributed import RankFailedError, World, check_size, current_world, launch
-from pave_core.episodes.lerobot_v3 import LeRobotFormatError
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, MissingImagesError
 from pave_core.episodes.splits import SplitIsolationError
 from pave_core.runtime import DeviceError, Runtime
@@ -22,7 +21,7 @@ DATA_ROOT = Path("data")
 
 # Bad input of any of these kinds ends the stage with one line naming the thing, exit code 2.
 USER_ERRORS = (ConfigError, ArtifactError, CorruptEpisodeError, MissingImagesError, SplitIsolationError,
-               LeRobotFormatError, FileNotFoundError, DeviceError)
+               FileNotFoundError, DeviceError)
 
 
 class StageError(RuntimeError):

@@ -27,14 +27,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Iterator
 
-import av
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from PIL import Image
 
-from pave_core.artifacts import ARTIFACT_FILE, ArtifactWriter, open_artifact, sha256_file, sha256_json
+from pave_core.artifacts import ARTIFACT_FILE, ArtifactError, ArtifactWriter, open_artifact, sha256_file, sha256_json
 from pave_core.episodes.manifest import MANIFEST_FILE, episode_file, manifest_row, read_manifest, write_manifest
 from pave_core.episodes.mcap_episode import (CONTROL_PERIOD_NS, Episode, EpisodeMeta, EpisodeWriter,
                                              read_episode)
@@ -73,8 +72,9 @@ _INDEX_FEATURES = {"timestamp": "float32", "frame_index": "int64", "episode_inde
                    "index": "int64", "task_index": "int64"}
 
 
-class LeRobotFormatError(ValueError):
-    """A LeRobot dataset that is not the v3 layout this reads, or a collection that cannot be one."""
+class LeRobotFormatError(ArtifactError):
+    """A LeRobot dataset that is not the v3 layout this reads, or a collection that cannot be one
+    (an ArtifactError, so the stages' CLI reports it in one line like any other bad input)."""
 
 
 @dataclass(frozen=True)
@@ -194,7 +194,10 @@ class _VideoWriter:
     episodes of a file the same way and finds each by its from_timestamp)."""
 
     def __init__(self, path: Path, size: int, vcodec: str) -> None:
+        import av  # only video needs PyAV; every pave-stage command would pay its import otherwise
+
         os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1 prints its whole config per file; errors only
+        self._av = av
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path, self.frames = path, 0
         self._container = av.open(str(path), "w", format="mp4")
@@ -208,7 +211,7 @@ class _VideoWriter:
 
     def add(self, images: np.ndarray) -> None:
         for image in images:
-            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
+            frame = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
             frame.pts = self.frames
             self._container.mux(self._stream.encode(frame))
             self.frames += 1
@@ -610,6 +613,8 @@ class _Source:
 
     def _decode_video(self, name: str, times: np.ndarray, key: str, episode: _SourceEpisode) -> np.ndarray:
         """The frames nearest ``times`` (seconds), each within LeRobot's tolerance of one decoded."""
+        import av  # see _VideoWriter
+
         path = self.path(name)
         decoded: list[tuple[float, np.ndarray]] = []
         try:
