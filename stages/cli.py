@@ -172,6 +172,8 @@ def import_lerobot(
     state_key: str = typer.Option(None, help="feature of the proprio (libero: state)"),
     action_key: str = typer.Option(None, help="feature of the 7-D action (libero: actions)"),
     state_layout: str = typer.Option(None, help="pave9 (ours) or libero8 (eef pos, axis-angle, gripper qpos 2)"),
+    mirror: bool = typer.Option(None, "--mirror/--no-mirror",
+                                help="mirror the images left-right (libero: yes, openpi's are ours mirrored)"),
     task: str = typer.Option(None, help="task name of every episode (default: the source task string's slug)"),
     id_offset: int = typer.Option(DEFAULT_ID_OFFSET, min=0, help="first fresh demo id, counted into the demo block"),
 ) -> None:
@@ -183,7 +185,7 @@ def import_lerobot(
     if preset not in PRESETS:
         raise StageError(f"--preset {preset}: known presets are {', '.join(PRESETS)}")
     chosen = {"agentview": agentview_key, "wrist": wrist_key, "state": state_key, "action": action_key,
-              "state_layout": state_layout}
+              "state_layout": state_layout, "mirror": mirror}
     keys = replace(PRESETS[preset], **{name: value for name, value in chosen.items() if value is not None})
     typer.echo(import_dataset(src, out, keys, task=task, id_offset=id_offset))
 

@@ -79,18 +79,27 @@ class LeRobotFormatError(ArtifactError):
 
 @dataclass(frozen=True)
 class KeyMap:
-    """Which source features are our two cameras, proprio and action, and the proprio's layout."""
+    """Which source features are our two cameras, proprio and action, the proprio's layout, and
+    whether the source's images are ours mirrored left-right.
+
+    ``mirror``: openpi's LIBERO images are LIBERO's renders turned 180 degrees (its training
+    preprocessing), and LIBERO's renders are upside down (OpenGL's bottom row first), so they are
+    our upright renders of the same scene mirrored left-right (docs/libero.md, "Cameras"); the
+    import mirrors them back so that imported and collected LIBERO episodes look alike.
+    """
 
     agentview: str
     wrist: str
     state: str
     action: str
     state_layout: str
+    mirror: bool
 
 
 PRESETS = {
-    "libero": KeyMap("image", "wrist_image", "state", "actions", "libero8"),  # openpi's conversion
-    "pave": KeyMap(EXPORT_IMAGE_KEYS["global"], EXPORT_IMAGE_KEYS["wrist"], "observation.state", "action", "pave9"),
+    "libero": KeyMap("image", "wrist_image", "state", "actions", "libero8", mirror=True),  # openpi's conversion
+    "pave": KeyMap(EXPORT_IMAGE_KEYS["global"], EXPORT_IMAGE_KEYS["wrist"], "observation.state", "action", "pave9",
+                   mirror=False),
 }
 
 
@@ -725,8 +734,10 @@ def import_dataset(src: Path | str, out: Path | str, keys: KeyMap = PRESETS["lib
             job = EpisodeJob(name, init_state_id, "demo", 0)
             proprio = state_to_proprio(source.vectors(frames, keys.state, STATE_LAYOUTS[keys.state_layout], episode),
                                        keys.state_layout)
-            images = {"global": source.images(frames, keys.agentview, episode),
-                      "wrist": source.images(frames, keys.wrist, episode)}
+            images = {view: source.images(frames, key, episode)
+                      for view, key in (("global", keys.agentview), ("wrist", keys.wrist))}
+            if keys.mirror:
+                images = {view: np.ascontiguousarray(frames_[:, :, ::-1]) for view, frames_ in images.items()}
             actions, rewards, success = _steps(source, frames, episode)
             file = f"{OUR_EPISODES}/{job.episode_id}.mcap"
             writer = EpisodeWriter(tmp / file)

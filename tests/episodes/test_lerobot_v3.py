@@ -1,5 +1,6 @@
 """LeRobotDataset v3 import and export: round trips, openpi's LIBERO layout, malformed datasets refused."""
 
+import dataclasses
 import json
 import shutil
 
@@ -263,11 +264,20 @@ def test_a_libero_dataset_imports_as_demonstrations(tmp_path):
     np.testing.assert_array_equal(first.actions, np.array([r["actions"] for r in rows[:3]], np.float32))
     np.testing.assert_allclose(first.proprio[:, 3:7], quats[:4], atol=1e-6)  # axis-angle back to the quaternion
     np.testing.assert_array_equal(first.proprio[:, 7:], np.array([r["state"][6:] for r in rows[:4]], np.float32))
-    np.testing.assert_array_equal(first.images["wrist"][2], _image(2, 60))
+    # openpi's LIBERO images are ours mirrored left-right: the import mirrors them back
+    np.testing.assert_array_equal(first.images["wrist"][2], _image(2, 60)[:, ::-1])
     assert first.success.tolist() == [False, False, True] and first.object_pos.shape == (4, 0)
     assert artifact.meta["source"]["lerobot_v3"]["files"]["data/chunk-000/file-000.parquet"] == \
         sha256_file(tmp_path / "libero/data/chunk-000/file-000.parquet")
     assert artifact.meta["source"]["lerobot_v3"]["state_dim"] == 8 and artifact.meta["source"]["lerobot_v3"]["fps"] == 10
+
+
+def test_images_are_kept_as_they_are_without_mirror(tmp_path):
+    _libero_dataset(tmp_path / "libero")
+    keys = dataclasses.replace(PRESETS["libero"], mirror=False)
+    artifact = open_artifact(import_dataset(tmp_path / "libero", tmp_path / "demo", keys), "collection")
+    first = read_episode(artifact.file(read_manifest(artifact, "demo").sort("init_state_id")["file"][0]))
+    np.testing.assert_array_equal(first.images["global"][1], _image(1, 0))
 
 
 def test_a_libero_video_dataset_imports_within_the_codec_tolerance(tmp_path):
@@ -277,7 +287,7 @@ def test_a_libero_video_dataset_imports_within_the_codec_tolerance(tmp_path):
     second = read_episode(artifact.file(manifest[1]["file"]))  # frames 4..6 of the videos, from 0.4 s
     np.testing.assert_array_equal(second.actions, np.array([r["actions"] for r in rows[4:6]], np.float32))
     for view, shift in (("global", 0), ("wrist", 60)):
-        error = np.abs(second.images[view].astype(int) - np.stack([_image(t, shift) for t in range(3)]))
+        error = np.abs(second.images[view].astype(int) - np.stack([_image(t, shift)[:, ::-1] for t in range(3)]))
         assert error.mean() <= 6.0, (view, error.mean())
     assert "videos/wrist_image/chunk-000/file-000.mp4" in artifact.meta["source"]["lerobot_v3"]["files"]
     _edit_parquet(tmp_path / "libero/meta/episodes/chunk-000/file-000.parquet",
