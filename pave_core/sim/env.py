@@ -18,6 +18,10 @@
   model itself is built with a fixed per-task seed (robosuite draws e.g. Lift's cube size
   at build time), so all builds of a task are identical.
 
+LIBERO's tasks (``libero_object.0`` ...) share this interface through
+:class:`pave_core.sim.libero.LiberoEnv`, a :class:`SimEnv` with its own build, objects and reset
+(the family hooks ``_build``, ``_object_reader``, ``_reset_state``).
+
 robosuite and mujoco are imported lazily (on the first ``make_env``), with
 ``MUJOCO_GL=egl`` as the default and robosuite's console logger limited to errors (set
 ``PAVE_SIM_VERBOSE=1`` to keep its warnings).
@@ -139,7 +143,12 @@ def _import_robosuite():
 
 
 def object_body_ids(task: str, env: Any) -> list[int]:
-    """MuJoCo body ids of the task's main object(s), in the order of ``Observation.object_pos``."""
+    """MuJoCo body ids of the task's main object(s), in the order of ``Observation.object_pos``
+    (a LIBERO task: its objects of interest that are bodies, see ``pave_core.sim.libero``)."""
+    if get_task(task).family == "libero":
+        from pave_core.sim.libero import object_body_ids as libero_body_ids
+
+        return libero_body_ids(env)
     if task == "Lift":
         return [env.cube_body_id]
     if task == "Stack":
@@ -164,16 +173,59 @@ class SimEnv:
     def __init__(self, spec: TaskSpec, image_size: int = 64, *, render: bool = True) -> None:
         if int(image_size) < 8:
             raise ValueError(f"image_size must be >= 8, got {image_size}")
-        robosuite = _import_robosuite()
-        from robosuite.controllers import load_composite_controller_config
+        _import_robosuite()
         from robosuite.utils.transform_utils import convert_quat
 
         from pave_core.sim.render import CameraRenderer
 
         self.spec = spec
         self.image_size = int(image_size)
+        self._closed = True  # until built: close() of a half-built env does nothing
+        self._env = self._build(spec)
+        env = self._env
+        try:
+            if env.action_dim != ACTION_DIM:  # pragma: no cover - robosuite config drift
+                raise RuntimeError(f"expected a {ACTION_DIM}-D action space, got {env.action_dim}")
+            # Our observations are read directly from the sim after each step.
+            for name in list(env._observables):
+                env.modify_observable(name, "enabled", False)
+
+            robot = env.robots[0]
+            data = env.sim.data
+            eef_site = robot.eef_site_id["right"]
+            eef_body = robot.robot_model.eef_name["right"]
+            finger_qpos = list(robot._ref_gripper_joint_pos_indexes["right"])
+            self._eef_pos = lambda: np.array(data.site_xpos[eef_site], dtype=np.float64)
+            self._eef_quat = lambda: np.asarray(
+                convert_quat(np.array(data.get_body_xquat(eef_body)), to="xyzw"), dtype=np.float64
+            )
+            self._gripper_qpos = lambda: np.array(data.qpos[finger_qpos], dtype=np.float64)
+            self._object_pos = self._object_reader()
+
+            self._renderer: CameraRenderer | None = None
+            self._blank = np.zeros((self.image_size, self.image_size, 3), dtype=np.uint8)
+            if render:
+                self._renderer = CameraRenderer(
+                    env.sim.model._model, data._data, self.image_size, self.image_size
+                )
+                self._cam_ids = tuple(self._renderer.camera_id(c) for c in CAMERA_NAMES)
+        except BaseException:
+            env.close()
+            raise
+        self._steps = 0
+        self._needs_reset = True
+        self._closed = False
+
+    # ------------------------------------------------------------------ family hooks
+    # A task family (robosuite here, LIBERO in pave_core.sim.libero) builds its robosuite
+    # environment, reads its objects and resets to an initial state; the rest is shared.
+    def _build(self, spec: TaskSpec) -> Any:
+        """The robosuite environment of ``spec`` (robosuite family: ``robosuite.make``)."""
+        import robosuite
+        from robosuite.controllers import load_composite_controller_config
+
         controller = load_composite_controller_config(controller="BASIC", robot="Panda")
-        self._env = robosuite.make(
+        return robosuite.make(
             spec.env_name,
             robots="Panda",
             controller_configs=controller,
@@ -188,39 +240,19 @@ class SimEnv:
             hard_reset=False,  # keep model, sim and GL context across resets
             seed=build_seed(spec.name),
         )
-        env = self._env
-        if env.action_dim != ACTION_DIM:  # pragma: no cover - robosuite config drift
-            raise RuntimeError(f"expected a {ACTION_DIM}-D action space, got {env.action_dim}")
-        # Our observations are read directly from the sim after each step.
-        for name in list(env._observables):
-            env.modify_observable(name, "enabled", False)
 
-        robot = env.robots[0]
-        data = env.sim.data
-        eef_site = robot.eef_site_id["right"]
-        eef_body = robot.robot_model.eef_name["right"]
-        finger_qpos = list(robot._ref_gripper_joint_pos_indexes["right"])
-        self._eef_pos = lambda: np.array(data.site_xpos[eef_site], dtype=np.float64)
-        self._eef_quat = lambda: np.asarray(
-            convert_quat(np.array(data.get_body_xquat(eef_body)), to="xyzw"), dtype=np.float64
-        )
-        self._gripper_qpos = lambda: np.array(data.qpos[finger_qpos], dtype=np.float64)
-        self._object_pos = _object_reader(spec.name, env)
+    def _object_reader(self) -> Callable[[], np.ndarray]:
+        """Reader of ``Observation.object_pos``."""
+        return _object_reader(self.spec.name, self._env)
 
-        self._renderer: CameraRenderer | None = None
-        self._blank = np.zeros((self.image_size, self.image_size, 3), dtype=np.uint8)
-        if render:
-            try:
-                self._renderer = CameraRenderer(
-                    env.sim.model._model, data._data, self.image_size, self.image_size
-                )
-            except BaseException:
-                env.close()
-                raise
-            self._cam_ids = tuple(self._renderer.camera_id(c) for c in CAMERA_NAMES)
-        self._steps = 0
-        self._needs_reset = True
-        self._closed = False
+    def _seed(self, init_state_id: int) -> int:
+        return init_state_seed(self.spec.name, int(init_state_id))
+
+    def _reset_state(self, init_state_id: int) -> None:
+        """Put the simulator in initial state ``init_state_id``."""
+        # Placement samplers and robot.reset hold a reference to env.rng: reseed it in place.
+        self._env.rng.bit_generator.state = np.random.default_rng(self._seed(init_state_id)).bit_generator.state
+        self._env.reset()
 
     # ------------------------------------------------------------------ properties
     @property
@@ -254,10 +286,8 @@ class SimEnv:
             raise TypeError(f"init_state_id must be an int, got {type(init_state_id).__name__}")
         if init_state_id < 0:
             raise ValueError(f"init_state_id must be >= 0, got {init_state_id}")
-        seed = init_state_seed(self.spec.name, int(init_state_id))
-        # Placement samplers and robot.reset hold a reference to env.rng: reseed it in place.
-        self._env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
-        self._env.reset()
+        self._needs_reset = True
+        self._reset_state(int(init_state_id))
         self._steps = 0
         self._needs_reset = False
         return self._observe()
@@ -344,7 +374,8 @@ class SimEnv:
 
 
 def make_env(task: str, image_size: int = 64, *, render: bool = True) -> SimEnv:
-    """Build the :class:`SimEnv` for registered task ``task`` (see ``pave_core.sim.tasks``).
+    """Build the :class:`SimEnv` for registered task ``task`` (see ``pave_core.sim.tasks``): a
+    robosuite task, or a LIBERO one (``spec.family == "libero"``, :class:`pave_core.sim.libero.LiberoEnv`).
 
     ``render=False`` skips the cameras (images are all-zero arrays of the usual shape); it
     is ~4x faster and meant for evaluating scripted experts, not for recording data.
@@ -352,4 +383,9 @@ def make_env(task: str, image_size: int = 64, *, render: bool = True) -> SimEnv:
     Raises:
         UnknownTaskError: for an unregistered task name.
     """
-    return SimEnv(get_task(task), image_size=image_size, render=render)
+    spec = get_task(task)
+    if spec.family == "libero":
+        from pave_core.sim.libero import LiberoEnv
+
+        return LiberoEnv(spec, image_size=image_size, render=render)
+    return SimEnv(spec, image_size=image_size, render=render)

@@ -1,14 +1,47 @@
-"""Registry of the simulated manipulation tasks (robosuite, Panda arm).
+"""Registry of the simulated manipulation tasks (Panda arm): two families.
 
-This module is import-light on purpose: it does not import robosuite or mujoco, so task
-names and horizons can be listed without building a simulator.
+* ``robosuite``: Lift, Stack, PickPlaceCan (robosuite's own environments).
+* ``libero``: LIBERO's suites libero_spatial, libero_object, libero_goal, libero_10 and libero_90,
+  task ``i`` of suite ``s`` named ``s.i`` (``libero_object.0`` .. ``libero_object.9``). The name
+  is a file-name component (episode ids, MCAP and GIF names) and a Hydra/YAML key, so it has no
+  ``/``; in a Hydra override give per-task keys as a dict (``sim.horizon={libero_object.0:300}``),
+  since a dotted key path would split at the ``.``.
+
+This module is import-light on purpose: it does not import robosuite, mujoco or libero, so task
+names and horizons can be listed without building a simulator. LIBERO's task list and instructions
+come from :mod:`pave_core.sim.libero_table`, a static table generated from LIBERO's benchmark
+registry by ``scripts/libero_table.py`` (and checked against it by ``tests/sim/test_libero.py``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["TaskSpec", "TASKS", "UnknownTaskError", "get_task", "task_names"]
+from pave_core.sim.libero_table import LIBERO_TASKS
+
+__all__ = [
+    "FAMILIES",
+    "LIBERO_HORIZONS",
+    "TaskSpec",
+    "TASKS",
+    "UnknownTaskError",
+    "get_task",
+    "libero_task_name",
+    "task_names",
+]
+
+#: Task families: which code builds a task's environment (pave_core.sim.env / pave_core.sim.libero).
+FAMILIES = ("robosuite", "libero")
+
+#: Step limit per LIBERO suite (openpi's LIBERO protocol: max_steps; the 10 settle steps after each
+#: reset are not counted). libero_90 has no openpi limit; 400 like LIBERO's longest 10-suite tasks.
+LIBERO_HORIZONS = {
+    "libero_spatial": 220,
+    "libero_object": 280,
+    "libero_goal": 300,
+    "libero_10": 520,
+    "libero_90": 400,
+}
 
 
 class UnknownTaskError(ValueError):
@@ -23,15 +56,29 @@ class TaskSpec:
         name: registry key (the name used everywhere in PAVE).
         env_name: robosuite environment name passed to ``robosuite.make``.
         instruction: natural-language instruction given to the policy.
-        horizon: maximum episode length in control steps (20 Hz), i.e. M_task. Chosen
-            about 2.5x the scripted expert's mean episode length (see
-            ``benchmarks/results/collect.json``).
+        horizon: maximum episode length in control steps (20 Hz), i.e. M_task. robosuite
+            tasks: about 2.5x the scripted expert's mean episode length (see
+            ``benchmarks/results/collect.json``); LIBERO tasks: the suite's step limit
+            (:data:`LIBERO_HORIZONS`).
+        family: which family builds the environment (:data:`FAMILIES`).
+        suite: LIBERO suite (``libero_object`` ...); None for robosuite tasks.
+        index: the task's index in its LIBERO suite (task order 0); None for robosuite tasks.
+
+    For a LIBERO task ``env_name`` is LIBERO's task name (its bddl file's stem).
     """
 
     name: str
     env_name: str
     instruction: str
     horizon: int
+    family: str = "robosuite"
+    suite: str | None = None
+    index: int | None = None
+
+
+def libero_task_name(suite: str, index: int) -> str:
+    """Registry name of task ``index`` of LIBERO suite ``suite``: ``f"{suite}.{index}"``."""
+    return f"{suite}.{int(index)}"
 
 
 TASKS: dict[str, TaskSpec] = {
@@ -52,6 +99,24 @@ TASKS: dict[str, TaskSpec] = {
         ),
     )
 }
+TASKS.update(
+    (spec.name, spec)
+    for spec in (
+        TaskSpec(
+            libero_task_name(suite, i), env_name, instruction, horizon=LIBERO_HORIZONS[suite],
+            family="libero", suite=suite, index=i,
+        )
+        for suite, tasks in LIBERO_TASKS.items()
+        for i, (env_name, instruction) in enumerate(tasks)
+    )
+)
+
+
+def _valid_names() -> str:
+    """Every registered name, LIBERO suites as ranges (``libero_object.0`` .. ``libero_object.9``)."""
+    parts = [name for name, spec in TASKS.items() if spec.family != "libero"]
+    parts += [f"{suite}.0 .. {suite}.{len(tasks) - 1}" for suite, tasks in LIBERO_TASKS.items()]
+    return ", ".join(parts)
 
 
 def task_names() -> list[str]:
@@ -69,5 +134,5 @@ def get_task(name: str) -> TaskSpec:
         return TASKS[name]
     except (KeyError, TypeError):
         raise UnknownTaskError(
-            f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}"
+            f"unknown task {name!r}; valid tasks: {_valid_names()}"
         ) from None

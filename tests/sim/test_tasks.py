@@ -32,5 +32,8 @@ def test_unknown_task(factory):
     assert isinstance(info.value, ValueError)
     msg = str(info.value)
     assert "'Liftt'" in msg
-    for name in TASKS:
-        assert name in msg
+    for name, spec in TASKS.items():
+        if spec.family == "libero":  # a suite's tasks as a range: libero_object.0 .. libero_object.9
+            assert f"{spec.suite}.0 .. {spec.suite}." in msg
+        else:
+            assert name in msg
