@@ -278,6 +278,11 @@ class LiberoEnv(SimEnv):
     """A LIBERO task behind :class:`SimEnv`'s interface. Build it with
     :func:`pave_core.sim.env.make_env` (``make_env("libero_object.0")``)."""
 
+    #: The flattened MuJoCo state (time, qpos, qvel) the last reset placed, before its settle steps:
+    #: for a heldout id exactly LIBERO's fixed init state, else the sampled placement (the format of
+    #: LIBERO's init files). None before the first reset.
+    initial_state: np.ndarray | None = None
+
     def _build(self, spec: TaskSpec) -> Any:
         import_libero()
         from libero.libero.envs.env_wrapper import ControlEnv
@@ -319,6 +324,7 @@ class LiberoEnv(SimEnv):
             env.sim.set_state_from_flattened(state)
             env.sim.forward()
             env._post_process()  # LIBERO's object states (lights, switches) follow the new state
+        self.initial_state = np.array(env.sim.get_state().flatten(), dtype=np.float64)
         for _ in range(SETTLE_STEPS):
             env.step(SETTLE_ACTION)
 

@@ -1,0 +1,192 @@
+"""LIBERO task family: the registry against LIBERO's own, the env contract for one task, the
+isolation mapping (heldout ids -> LIBERO's fixed init states, other splits sampled), in one env build
+(about 10 s) shared by the tests."""
+
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("libero", reason="LIBERO not installed (the 'libero' extra)")
+
+from pave_core.episodes.splits import SPLIT_BLOCK, init_state_ids, split_of  # noqa: E402
+from pave_core.sim.env import make_env, object_body_ids  # noqa: E402
+from pave_core.sim.tasks import LIBERO_HORIZONS, TASKS, get_task  # noqa: E402
+
+pytestmark = pytest.mark.sim
+
+ROOT = Path(__file__).resolve().parents[2]
+TASK = "libero_object.0"
+SUITES = ("libero_spatial", "libero_object", "libero_goal", "libero_10", "libero_90")
+FIELDS = ("agentview", "wrist", "eef_pos", "eef_quat", "gripper_qpos", "object_pos")
+HELDOUT = init_state_ids("heldout", 1)[0]  # heldout offset 0 -> LIBERO's fixed state 0
+
+
+@pytest.fixture(scope="module")
+def env():
+    with make_env(TASK, image_size=64) as e:
+        yield e
+
+
+def rollout(env, init_id, n_steps=4, seed=0):
+    obs = [env.reset(init_id)]
+    rng = np.random.default_rng(seed)
+    for _ in range(n_steps):
+        obs.append(env.step(rng.uniform(-1, 1, 7)).observation)
+    return obs
+
+
+def assert_same(a, b):
+    for t, (x, y) in enumerate(zip(a, b, strict=True)):
+        for f in FIELDS:
+            assert np.array_equal(getattr(x, f), getattr(y, f)), f"{f} differs at step {t}"
+
+
+# ---------------------------------------------------------------------- registry
+def test_registry_matches_liberos_own():
+    from pave_core.sim.libero import libero_benchmark
+
+    for suite in SUITES:
+        bench = libero_benchmark(suite)
+        specs = [s for s in TASKS.values() if s.suite == suite]
+        assert len(specs) == bench.n_tasks == (90 if suite == "libero_90" else 10)
+        for i, spec in enumerate(specs):
+            task = bench.get_task(i)
+            assert spec.name == f"{suite}.{i}" and spec.index == i and spec.family == "libero"
+            assert (spec.env_name, spec.instruction) == (task.name, task.language)
+            assert spec.horizon == LIBERO_HORIZONS[suite]
+    assert get_task("libero_object.0").instruction == "pick up the alphabet soup and place it in the basket"
+    assert [LIBERO_HORIZONS[s] for s in SUITES[:4]] == [220, 280, 300, 520]
+
+
+def test_generated_table_is_up_to_date():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        import libero_table
+    finally:
+        sys.path.remove(str(ROOT / "scripts"))
+    assert libero_table.render() == libero_table.TABLE.read_text(), "re-run scripts/libero_table.py"
+
+
+def test_task_names_are_file_and_key_safe():
+    for name, spec in TASKS.items():
+        assert re.fullmatch(r"[A-Za-z0-9_.]+", name), name
+        assert spec.family in ("robosuite", "libero")
+    assert {s.family for s in TASKS.values() if s.name in ("Lift", "Stack", "PickPlaceCan")} == {"robosuite"}
+
+
+def test_registry_import_is_light():
+    import subprocess
+
+    code = (
+        "import sys; import pave_core.sim.tasks as t; assert 'libero_object.9' in t.TASKS; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('libero', 'robosuite', 'mujoco', 'torch')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+# ---------------------------------------------------------------------- env contract
+def test_observation_contract(env):
+    assert env.horizon == 280 and env.instruction == get_task(TASK).instruction
+    o = env.reset(init_state_ids("demo", 1)[0])
+    for img in (o.agentview, o.wrist):
+        assert img.shape == (64, 64, 3) and img.dtype == np.uint8 and img.std() > 5
+    assert o.eef_pos.shape == (3,) and o.eef_quat.shape == (4,) and o.gripper_qpos.shape == (2,)
+    assert np.isclose(np.linalg.norm(o.eef_quat), 1.0)
+    assert abs(o.eef_quat[0]) > 0.9 and abs(o.eef_quat[3]) < 0.2  # xyzw: the hand points down
+    assert o.proprio.shape == (9,) and o.proprio.dtype == np.float32
+    # objects of interest: the alphabet soup, then the basket (bddl order), root-body positions
+    assert env.raw.obj_of_interest == ["alphabet_soup_1", "basket_1"]
+    assert o.object_pos.shape == (6,) and o.object_pos.dtype == np.float64
+    ids = object_body_ids(TASK, env.raw)
+    np.testing.assert_array_equal(o.object_pos, env.raw.sim.data.body_xpos[ids].reshape(-1))
+    # agentview is upright: the floor (and the objects on it) fill the bottom rows, the robot's base
+    # and the dark background the top
+    grey = o.agentview.astype(float).mean(axis=-1)
+    assert grey[-12:].mean() > grey[:6].mean()
+
+
+def test_steps_success_and_settle(env):
+    o = env.reset(init_state_ids("evolution", 1)[0])
+    assert env.steps == 0  # the 10 settle steps are not counted
+    assert o.gripper_qpos[0] > 0.035  # settled with the gripper open
+    res = env.step(np.array([0, 0, 1.0, 0, 0, 0, -1.0]))
+    assert env.steps == 1 and res.success is False and res.reward == 0.0 and isinstance(res.reward, float)
+    assert res.observation.eef_pos[2] > o.eef_pos[2] + 0.005  # +z moves the hand up (world frame)
+    assert env.success() is False and env.progress() == 0.0
+    blind = env.step(np.zeros(7), render=False).observation
+    assert blind.agentview is None and blind.wrist is None
+
+
+def test_osc_pose_matches_the_robosuite_tasks(env, lift_env):
+    ours = lift_env.raw.robots[0].part_controllers["right"]
+    theirs = env.raw.robots[0].part_controllers["right"]
+    assert type(ours) is type(theirs) and type(ours).__name__ == "OperationalSpaceController"
+    for attr in ("input_max", "input_min", "output_max", "output_min", "kp", "kd"):
+        np.testing.assert_array_equal(getattr(ours, attr), getattr(theirs, attr), err_msg=attr)
+    for attr in ("input_type", "input_ref_frame", "uncoupling", "use_ori", "impedance_mode", "control_freq"):
+        assert getattr(ours, attr) == getattr(theirs, attr), attr
+    assert env.raw.control_freq == lift_env.raw.control_freq == 20
+
+
+def test_reset_is_deterministic_for_a_sampled_and_a_heldout_id(env):
+    sampled = init_state_ids("dev", 1, offset=3)[0]
+    a = rollout(env, sampled)
+    h = rollout(env, HELDOUT)
+    b = rollout(env, sampled)
+    assert_same(a, b)
+    assert_same(h, rollout(env, HELDOUT))
+    state = np.random.get_state()[1].copy()
+    env.reset(sampled)
+    assert np.array_equal(np.random.get_state()[1], state), "the global NumPy RNG must be left as it was"
+
+
+# ---------------------------------------------------------------------- isolation
+def _placements(env, states):
+    """(n, objects, 3) free-joint positions of the movable objects in flattened MuJoCo states."""
+    sim = env.raw.sim
+    addrs = [sim.model.get_joint_qpos_addr(o.joints[-1])[0] for o in env.raw.objects_dict.values()]
+    return np.stack([states[:, 1 + a : 1 + a + 3] for a in addrs], axis=1)
+
+
+def test_heldout_ids_are_liberos_fixed_states(env):
+    from pave_core.sim.libero import fixed_init_states, fixed_state_index
+
+    fixed = fixed_init_states("libero_object", 0)
+    assert fixed.shape[0] == 50
+    assert fixed_state_index(HELDOUT + 49) == 49 and fixed_state_index(init_state_ids("demo", 1)[0]) is None
+    for k in (0, 7):
+        o = env.reset(HELDOUT + k)
+        np.testing.assert_array_equal(env.initial_state, fixed[k])  # exactly LIBERO's state k
+        # then 10 settle steps: objects drop onto the floor, xy stays within a few mm
+        settled = env.raw.sim.get_state().flatten()[None]
+        xy = _placements(env, settled)[0, :, :2] - _placements(env, fixed[k : k + 1])[0, :, :2]
+        assert np.abs(xy).max() < 0.005
+        assert o.object_pos.shape == (6,)
+
+
+def test_heldout_id_50_is_refused(env):
+    with pytest.raises(ValueError, match="50 fixed init states"):
+        env.reset(HELDOUT + 50)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(7))  # a refused reset leaves no episode to step
+    env.reset(HELDOUT)  # and the env stays usable
+
+
+def test_sampled_placements_differ_from_every_fixed_state(env):
+    from pave_core.sim.libero import fixed_init_states
+
+    fixed = _placements(env, fixed_init_states("libero_object", 0))  # (50, objects, 3)
+    ids = [init_state_ids(split, 2)[i] for split in ("demo", "evolution", "dev") for i in range(2)]
+    assert len({split_of(i) for i in ids}) == 3 and all(i < 3 * SPLIT_BLOCK for i in ids)
+    for init_id in ids:
+        env.reset(init_id)
+        here = _placements(env, env.initial_state[None])  # the sampled placement, before settling
+        # LIBERO's regions are small (one object, the target, sits at the same spot in every
+        # placement; the basket varies over 3 cm): the nearest fixed state still has an object >= 1 mm away
+        nearest = np.abs(fixed - here).max(axis=(1, 2)).min()
+        assert nearest > 0.001, (init_id, nearest)
