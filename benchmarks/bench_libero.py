@@ -46,13 +46,11 @@ def _actions(n: int, seed: int = 0) -> np.ndarray:
     return a
 
 
-def _rate(step, actions: np.ndarray, warmup: int = 3) -> float:
-    for a in actions[:warmup]:
-        step(a)
+def _timed(step, actions: np.ndarray) -> float:
     t0 = time.perf_counter()
-    for a in actions[warmup:]:
+    for a in actions:
         step(a)
-    return (len(actions) - warmup) / (time.perf_counter() - t0)
+    return len(actions) / (time.perf_counter() - t0)
 
 
 def _gl_renderer() -> str | None:
@@ -69,39 +67,46 @@ def _gl_renderer() -> str | None:
         return f"unknown ({type(exc).__name__})"
 
 
-def bench_tuned(task: str, size: int, actions: np.ndarray, heldout: int) -> dict:
+def _build_tuned(task: str, size: int):
     from pave_core.sim.env import make_env
 
     t0 = time.perf_counter()
     env = make_env(task, image_size=size)
+    return env, time.perf_counter() - t0
+
+
+def _build_default(task: str, size: int):
+    """LIBERO's OffScreenRenderEnv as openpi builds it (robosuite renders the camera observables
+    with LIBERO's default render settings); hard_reset=False only so that a round's reset is cheap."""
+    from pave_core.sim.libero import import_libero, libero_bddl_file
+    from pave_core.sim.tasks import get_task
+
+    import_libero()
+    from libero.libero.envs import OffScreenRenderEnv
+
+    spec = get_task(task)
+    t0 = time.perf_counter()
+    env = OffScreenRenderEnv(bddl_file_name=str(libero_bddl_file(spec.suite, spec.index)),
+                             camera_heights=size, camera_widths=size, hard_reset=False)
     build = time.perf_counter() - t0
-    try:
-        env.reset(heldout)
-        rate = _rate(lambda a: env.step(a), actions)
-        env.reset(heldout)
-        blind = _rate(lambda a: env.step(a, render=False), actions)
-        out = {"build_s": round(build, 2), "steps_per_s": round(rate, 2), "no_render_steps_per_s": round(blind, 2)}
-        if size == 128:
-            out["breakdown_ms"] = breakdown(env, actions, heldout)
-        return out
-    finally:
-        env.close()
+    env.seed(0)
+    env.reset()
+    return env, build
 
 
-def breakdown(env, actions: np.ndarray, heldout: int) -> dict:
-    """Milliseconds per control step: physics alone, robosuite's step without rendering, each camera."""
+def _breakdown_round(env, actions: np.ndarray) -> dict[str, float]:
+    """Seconds per control step: physics alone (mj_step x substeps on a copy of the state and
+    controls), robosuite's step without rendering, each camera's render."""
     import mujoco
 
     raw = env.raw
     model, data = raw.sim.model._model, raw.sim.data._data
     substeps = int(round(raw.control_timestep / raw.model_timestep))
-    env.reset(heldout)
     scratch = mujoco.MjData(model)
-    n = len(actions)
     physics = step = 0.0
     cams = [0.0, 0.0]
     for a in actions:
-        mujoco.mj_copyData(scratch, model, data)  # the same state and controls, stepped aside
+        mujoco.mj_copyData(scratch, model, data)
         t0 = time.perf_counter()
         for _ in range(substeps):
             mujoco.mj_step(model, scratch)
@@ -113,82 +118,82 @@ def breakdown(env, actions: np.ndarray, heldout: int) -> dict:
             t0 = time.perf_counter()
             env._renderer.render(cam)
             cams[i] += time.perf_counter() - t0
-    render = sum(cams)
-    ms = lambda s: round(1000 * s / n, 2)  # noqa: E731
-    return {
-        "substeps": substeps,
-        "physics_mj_step": ms(physics),
-        "step_without_render": ms(step),
-        "controller_and_python": ms(step - physics),
-        "render_agentview": ms(cams[0]),
-        "render_wrist": ms(cams[1]),
-        "render_both": ms(render),
-        "total": ms(step + render),
-    }
+    n = len(actions)
+    return {"physics_mj_step": physics / n, "step_without_render": step / n,
+            "controller_and_python": (step - physics) / n, "render_agentview": cams[0] / n,
+            "render_wrist": cams[1] / n, "render_both": sum(cams) / n, "total": (step + sum(cams)) / n}
 
 
-def bench_libero_default(task: str, size: int, actions: np.ndarray, k: int) -> dict:
-    """LIBERO's OffScreenRenderEnv as openpi builds it: robosuite renders the camera observables."""
-    from pave_core.sim.libero import fixed_init_states, import_libero, libero_bddl_file
-    from pave_core.sim.tasks import get_task
-
-    import_libero()
-    from libero.libero.envs import OffScreenRenderEnv
-
-    spec = get_task(task)
-    t0 = time.perf_counter()
-    env = OffScreenRenderEnv(
-        bddl_file_name=str(libero_bddl_file(spec.suite, spec.index)), camera_heights=size, camera_widths=size
-    )
-    build = time.perf_counter() - t0
-    try:
-        env.seed(0)
-        env.reset()
-        env.set_init_state(fixed_init_states(spec.suite, spec.index)[k])
-        obs = {}
-
-        def step(a):
-            obs.update(env.step(a)[0])
-
-        rate = _rate(step, actions)
-        assert obs["agentview_image"].shape == (size, size, 3)
-        sim = env.env.sim
-        t0 = time.perf_counter()
-        for _ in range(10):
-            sim.render(camera_name="agentview", width=size, height=size)
-        one_cam = (time.perf_counter() - t0) / 10
-        return {"build_s": round(build, 2), "steps_per_s": round(rate, 2),
-                "render_one_camera_ms": round(1000 * one_cam, 2)}
-    finally:
-        env.close()
+def _summary(rates: list[float]) -> dict:
+    return {"steps_per_s": round(float(np.median(rates)), 2), "min": round(min(rates), 2),
+            "max": round(max(rates), 2)}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="libero_object.0")
-    parser.add_argument("--steps", type=int, default=60, help="timed control steps per configuration")
+    parser.add_argument("--steps", type=int, default=30, help="timed control steps per round and configuration")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds; each runs every configuration once")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args()
 
     from pave_core.episodes.splits import init_state_ids
-    from pave_core.sim.libero import import_libero
+    from pave_core.sim.libero import fixed_init_states, import_libero
+    from pave_core.sim.tasks import get_task
 
     load_start = os.getloadavg()
     cpu0 = time.process_time()
     t0 = time.perf_counter()
     import_libero()
     import_s = time.perf_counter() - t0
+    spec = get_task(args.task)
     heldout = init_state_ids("heldout", 1)[0]  # LIBERO's fixed init state 0
-    actions = _actions(args.steps + 3)
+    fixed = fixed_init_states(spec.suite, spec.index)[0]
+    actions = _actions(args.steps)
 
+    tuned = {s: _build_tuned(args.task, s) for s in (128, 64)}
+    default = {s: _build_default(args.task, s) for s in (128, 64)}
+
+    def ours(size, render):
+        env = tuned[size][0]
+        env.reset(heldout)  # untimed: LIBERO's state 0, then the 10 settle steps
+        return _timed(lambda a: env.step(a, render=render), actions)
+
+    def theirs(size):
+        env = default[size][0]
+        env.set_init_state(fixed)  # untimed
+        return _timed(env.step, actions)
+
+    configs = {
+        "tuned/2x128": lambda: ours(128, True),
+        "tuned/2x64": lambda: ours(64, True),
+        "no_render": lambda: ours(128, False),
+        "libero_default/2x128": lambda: theirs(128),
+        "libero_default/2x64": lambda: theirs(64),
+    }
+    rates: dict[str, list[float]] = {name: [] for name in configs}
+    parts: list[dict[str, float]] = []
+    for _ in range(args.rounds):  # interleaved, so a change in the shared machine's load hits all alike
+        for name, run in configs.items():
+            rates[name].append(run())
+        tuned[128][0].reset(heldout)
+        parts.append(_breakdown_round(tuned[128][0], actions))
+    env = tuned[128][0].raw
     results = {
         "task": args.task,
-        "timed_steps": args.steps,
-        "init_state": "LIBERO fixed init state 0 (heldout offset 0)",
+        "init_state": "LIBERO's fixed init state 0 (heldout offset 0)",
+        "timed_steps_per_round": args.steps,
+        "rounds": args.rounds,
+        "statistic": "median steps/s over rounds (min, max)",
         "libero_import_s": round(import_s, 2),
-        "tuned": {f"2x{s}": bench_tuned(args.task, s, actions, heldout) for s in (128, 64)},
-        "libero_default": {f"2x{s}": bench_libero_default(args.task, s, actions, 0) for s in (128, 64)},
+        "build_s": {**{f"tuned/2x{s}": round(b, 2) for s, (_, b) in tuned.items()},
+                    **{f"libero_default/2x{s}": round(b, 2) for s, (_, b) in default.items()}},
+        "steps_per_s": {name: _summary(r) for name, r in rates.items()},
+        "breakdown_ms_2x128": {"substeps_per_step": int(round(env.control_timestep / env.model_timestep)),
+                               **{k: round(1000 * float(np.median([p[k] for p in parts])), 2) for k in parts[0]}},
     }
+    for env, _ in (*tuned.values(), *default.values()):
+        env.close()
     results["machine"] = {
         "platform": platform.platform(),
         "cpus": os.cpu_count(),

@@ -15,7 +15,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from pave_core.artifacts import sha256_json
-from pave_core.sim.tasks import get_task
+from pave_core.sim.tasks import LIBERO_FIXED_STATES, get_task
 
 
 class ConfigError(ValueError):
@@ -376,6 +376,17 @@ class Params(_Section):
         if missing:
             raise ValueError(f"actor.curriculum_tasks {missing} are not in sim.tasks {self.sim.tasks} (no "
                              "curriculum: actor.curriculum_tasks=[] actor.curriculum_steps=0)")
+        return self
+
+    @model_validator(mode="after")
+    def _libero_heldout_fits(self) -> "Params":
+        # A LIBERO task's heldout ids are its suite's 50 fixed init states (pave_core/sim/libero.py).
+        libero = [t for t in self.sim.tasks if get_task(t).family == "libero"]
+        wanted = max(self.evaluate.episodes_per_task, self.robustness.episodes_per_task)
+        if libero and self.evaluate.split == "heldout" and wanted > LIBERO_FIXED_STATES:
+            raise ValueError(f"LIBERO tasks {libero} have {LIBERO_FIXED_STATES} fixed held-out init states, but "
+                             f"evaluate/robustness ask for {wanted} per task; set evaluate.episodes_per_task "
+                             f"and robustness.episodes_per_task <= {LIBERO_FIXED_STATES}")
         return self
 
     @model_validator(mode="after")

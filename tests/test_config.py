@@ -83,3 +83,14 @@ def test_the_chunk_the_config_ties_n_to_is_the_models():
 def test_evaluation_split_is_dev_or_heldout():
     assert parse_params({"evaluate": {"split": "dev"}}).evaluate.split == "dev"
     assert _error({"evaluate": {"split": "evolution"}}).startswith("params.yaml: evaluate.split:")
+
+
+def test_libero_tasks_and_their_fifty_held_out_states():
+    libero = {"sim": {"tasks": ["libero_object.0", "libero_10.3"], "horizon": {"libero_object.0": 300}},
+              "actor": {"curriculum_tasks": [], "curriculum_steps": 0}}
+    params = parse_params(libero)
+    assert params.sim.task_horizon("libero_object.0") == 300 and params.sim.task_horizon("libero_10.3") == 520
+    message = _error({**libero, "evaluate": {"episodes_per_task": 51}})
+    assert "50 fixed held-out init states" in message and "evaluate.episodes_per_task" in message
+    assert parse_params({**libero, "evaluate": {"episodes_per_task": 51, "split": "dev"}}).evaluate.split == "dev"
+    assert "unknown task 'libero_object.10'" in _error({"sim": {"tasks": ["libero_object.10"]}})

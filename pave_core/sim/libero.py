@@ -56,7 +56,7 @@ import numpy as np
 
 from pave_core.episodes.splits import SPLIT_BLOCK, SPLITS, split_of
 from pave_core.sim.env import CONTROL_FREQ, SimEnv, _import_robosuite
-from pave_core.sim.tasks import TaskSpec
+from pave_core.sim.tasks import LIBERO_FIXED_STATES, TaskSpec
 
 __all__ = [
     "LIBERO_SUITES",
@@ -78,7 +78,7 @@ SETTLE_STEPS = 10
 #: LIBERO's no-op: zero pose delta, gripper open.
 SETTLE_ACTION = np.array([0.0] * 6 + [-1.0])
 #: Fixed init states per task (LIBERO's evaluation protocol: 50 trials per task).
-N_FIXED_STATES = 50
+N_FIXED_STATES = LIBERO_FIXED_STATES
 
 _HELDOUT_BASE = SPLITS.index("heldout") * SPLIT_BLOCK
 

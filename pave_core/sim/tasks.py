@@ -4,7 +4,7 @@
 * ``libero``: LIBERO's suites libero_spatial, libero_object, libero_goal, libero_10 and libero_90,
   task ``i`` of suite ``s`` named ``s.i`` (``libero_object.0`` .. ``libero_object.9``). The name
   is a file-name component (episode ids, MCAP and GIF names) and a Hydra/YAML key, so it has no
-  ``/``; in a Hydra override give per-task keys as a dict (``sim.horizon={libero_object.0:300}``),
+  ``/``; in a Hydra override give per-task keys as a dict (``++sim.horizon={libero_object.0:300}``),
   since a dotted key path would split at the ``.``.
 
 This module is import-light on purpose: it does not import robosuite, mujoco or libero, so task
@@ -21,6 +21,7 @@ from pave_core.sim.libero_table import LIBERO_TASKS
 
 __all__ = [
     "FAMILIES",
+    "LIBERO_FIXED_STATES",
     "LIBERO_HORIZONS",
     "TaskSpec",
     "TASKS",
@@ -29,6 +30,9 @@ __all__ = [
     "libero_task_name",
     "task_names",
 ]
+
+#: Fixed init states per LIBERO task (its ``heldout`` split; LIBERO's evaluation protocol: 50 trials).
+LIBERO_FIXED_STATES = 50
 
 #: Task families: which code builds a task's environment (pave_core.sim.env / pave_core.sim.libero).
 FAMILIES = ("robosuite", "libero")
