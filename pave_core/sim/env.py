@@ -144,7 +144,8 @@ def _import_robosuite():
 
 def object_body_ids(task: str, env: Any) -> list[int]:
     """MuJoCo body ids of the task's main object(s), in the order of ``Observation.object_pos``
-    (a LIBERO task: its objects of interest that are bodies, see ``pave_core.sim.libero``)."""
+    (a LIBERO task: its movable objects of interest, in bddl order; fixtures and regions, which
+    ``object_pos`` also reports, have none here: ``pave_core.sim.libero``)."""
     if get_task(task).family == "libero":
         from pave_core.sim.libero import object_body_ids as libero_body_ids
 

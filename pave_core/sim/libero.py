@@ -243,15 +243,13 @@ def fixed_state_index(init_state_id: int) -> int | None:
     return k
 
 
-def _interest_reader(env: Any) -> tuple[list[int], Callable[[], np.ndarray]]:
-    """Body ids and a reader of the objects-of-interest positions (see the module docstring)."""
+def _interest_reader(env: Any) -> Callable[[], np.ndarray]:
+    """A reader of the objects-of-interest positions (see the module docstring)."""
     data = env.sim.data
     model = env.sim.model
-    bodies: list[int] = []
     rows: list[tuple[str, int]] = []
     for name in env.obj_of_interest:
         if name in env.obj_body_id:
-            bodies.append(env.obj_body_id[name])
             rows.append(("body", env.obj_body_id[name]))
         elif name in env.object_sites_dict:
             site = env.object_sites_dict[name]
@@ -271,12 +269,13 @@ def _interest_reader(env: Any) -> tuple[list[int], Callable[[], np.ndarray]]:
             out[site_rows] = data.site_xpos[site_ids]
         return out.reshape(-1)
 
-    return bodies, read
+    return read
 
 
 def object_body_ids(env: Any) -> list[int]:
-    """Body ids of the task's objects of interest that are bodies (objects, fixtures), in bddl order."""
-    return _interest_reader(env)[0]
+    """Body ids of the task's movable objects of interest (those with a free joint: not fixtures, not
+    regions), in bddl order: what the robustness suite's object-layout shift moves."""
+    return [env.obj_body_id[name] for name in env.obj_of_interest if name in env.objects_dict]
 
 
 class LiberoEnv(SimEnv):
@@ -310,7 +309,7 @@ class LiberoEnv(SimEnv):
         return wrapper.env
 
     def _object_reader(self) -> Callable[[], np.ndarray]:
-        return _interest_reader(self._env)[1]
+        return _interest_reader(self._env)
 
     def _reset_state(self, init_state_id: int) -> None:
         k = fixed_state_index(init_state_id)  # raises before touching the sim for offsets >= 50

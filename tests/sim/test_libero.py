@@ -190,3 +190,17 @@ def test_sampled_placements_differ_from_every_fixed_state(env):
         # placement; the basket varies over 3 cm): the nearest fixed state still has an object >= 1 mm away
         nearest = np.abs(fixed - here).max(axis=(1, 2)).min()
         assert nearest > 0.001, (init_id, nearest)
+
+
+def test_objects_of_interest_with_a_region():
+    # libero_goal.2 "put the wine bottle on top of the cabinet": a movable object, then a region site
+    with make_env("libero_goal.2", render=False) as goal:
+        o = goal.reset(init_state_ids("demo", 1)[0])
+        raw = goal.raw
+        assert raw.obj_of_interest == ["wine_bottle_1", "wooden_cabinet_1_top_side"]
+        site = raw.sim.model.site_name2id("wooden_cabinet_1_top_side")
+        expected = np.concatenate([raw.sim.data.body_xpos[raw.obj_body_id["wine_bottle_1"]], raw.sim.data.site_xpos[site]])
+        np.testing.assert_array_equal(o.object_pos, expected)
+        # only the movable one has a body a layout shift may move
+        assert object_body_ids("libero_goal.2", raw) == [raw.obj_body_id["wine_bottle_1"]]
+        assert o.agentview.shape == (64, 64, 3) and not o.agentview.any()  # render=False: blank images
