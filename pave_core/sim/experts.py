@@ -302,6 +302,11 @@ def make_expert(task: str) -> Expert:
         NotImplementedError: for a registered task without an expert.
     """
     spec = get_task(task)
+    if spec.family == "libero":
+        # Imported here: libero_experts builds on this module.
+        from pave_core.sim.libero_experts import make_libero_expert
+
+        return make_libero_expert(spec)
     try:
         builder = _BUILDERS[spec.name]
     except KeyError:

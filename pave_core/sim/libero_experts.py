@@ -1,0 +1,222 @@
+"""Scripted expert for LIBERO's libero_object suite: pick the named object, drop it in the basket.
+
+The ten libero_object tasks ("pick up the X and place it in the basket") share one scene layout:
+the robot stands on the floor, the target object starts in a 5 cm square region in front of it
+(centred at (-0.12, -0.24) or (0.05, -0.1)), the basket in another at world y = 0.26, five other
+objects in fixed regions around. LIBERO's goal is ``(In X basket_1_contain_region)``: the
+object's body position inside the basket's contain-region site (a box of half-size
+0.061 x 0.061 x 0.069 m centred 0.072 m above the basket's origin, LIBERO's
+``SiteObject.in_box``); contact with the basket is not required
+(``SiteObjectState.check_contact`` is always true).
+
+The expert is a :class:`~pave_core.sim.experts.WaypointExpert` over privileged positions: it reads
+``obs.object_pos = (object xyz, basket xyz)`` (the order of :mod:`pave_core.sim.libero`'s
+observation), moves above the object with the fingers turned to the object's narrow side, descends,
+closes, lifts until the object's bottom clears the basket rim, carries the object (not the hand)
+over the basket centre, lowers it, opens and retreats. Orientation comes from a per-object table,
+not from the simulator: LIBERO places each libero_object object with a fixed orientation (its
+samplers' ``rotation`` is a single angle), so the narrow side's direction is a property of the
+object. Everything is a pure function of the observations since ``reset``, so episodes are
+deterministic.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from pave_core.sim.env import Observation
+from pave_core.sim.experts import (
+    CLOSE,
+    OPEN,
+    Phase,
+    WaypointExpert,
+    _here,
+    _hold,
+    _store_eef,
+)
+from pave_core.sim.tasks import TaskSpec
+
+__all__ = ["GRASPS", "Grasp", "libero_object_expert", "libero_object_name", "make_libero_expert"]
+
+# Scene constants (libero_object's floor scene, metres, world frame).
+_BASKET_RIM = 0.15  # basket rim above the basket body's origin (mesh top at +0.146)
+_RIM_CLEARANCE = 0.03  # the carried object's bottom passes this far above the rim
+_DROP_BOTTOM = 0.04  # object bottom above the basket origin when released (its floor is at +0.01)
+# Lowest eef site height at a grasp: the finger meshes reach 0.0099 m below the site (the floor is
+# at z = 0), the pads span -0.005..+0.012 m about it, so a flat box (0.018 m tall) is held over
+# 0.011 m of its side.
+_MIN_GRASP_Z = 0.011
+# The Panda hand's underside is 0.03 m above the eef site (its fingers are that short): it stays
+# this far above a grasped object's top.
+_HAND_ABOVE_SITE = 0.03
+_TOP_CLEARANCE = 0.005
+_MAX_TRAVEL_Z = 0.42  # the arm's comfortable reach above the basket
+_MAX_SLIP = 0.03  # how far a held object's origin may be from the eef beyond its extent
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """How to grasp one libero_object object.
+
+    Attributes:
+        bottom: depth of the object's lowest point below its body origin, standing as LIBERO
+            places it [m] (its collision geometry); sets the lift and drop heights.
+        top: height of its highest point above the origin [m]; caps the grasp height.
+        fingers: direction (world xy, radians, modulo pi) of the line through the fingers at
+            the grasp (``experts.finger_axis_angle``): across the object's narrow side.
+
+    The eef site goes to the object's origin (its middle) where the fingers reach that deep: the
+    hand's underside is ``_HAND_ABOVE_SITE`` above the site, so an object taller than that is taken
+    higher, the hand ``_TOP_CLEARANCE`` above its top; a flat one at ``_MIN_GRASP_Z``.
+    """
+
+    bottom: float
+    top: float
+    fingers: float
+
+    def grasp_dz(self) -> float:
+        """Height of the eef site above the object's origin at the grasp (before the floor clip)."""
+        return max(0.0, self.top + _TOP_CLEARANCE - _HAND_ABOVE_SITE)
+
+
+_ALONG_X = 0.0
+# Boxes are taken across their narrow side (world y) turned 30 degrees clockwise: the hand is
+# 0.2 m long along the finger line, so with the fingers along y it reaches over the neighbour
+# LIBERO places 0.1 m to the -y side of the target region at (0.05, -0.1) (and the one 0.16 m to
+# +y of the region at (-0.12, -0.24)), whose top is above the hand's underside; turned, its ends
+# clear both while the fingers still fit across the box (its 0.042 m side is 0.049 m along a line
+# 30 degrees off).
+_ACROSS_BOX = np.pi / 2 - np.pi / 6
+#: Per-object grasps: extents about the body origin from the collision geometry; horizontal
+#: extents (x by y, m) as placed in the comments. The Panda opens to 0.08 m. The hand's long side
+#: is kept along world x (toward and away from the robot) where the object allows it: the
+#: neighbours in LIBERO's layouts sit to the sides.
+GRASPS: dict[str, Grasp] = {
+    # Cans, 0.063 x 0.063.
+    "alphabet_soup": Grasp(bottom=0.038, top=0.038, fingers=_ALONG_X),
+    "tomato_sauce": Grasp(bottom=0.038, top=0.038, fingers=_ALONG_X),
+    # Cartons, 0.052 x 0.053, 0.131 tall.
+    "milk": Grasp(bottom=0.070, top=0.061, fingers=_ALONG_X),
+    "orange_juice": Grasp(bottom=0.070, top=0.061, fingers=_ALONG_X),
+    # Flat bottles, narrow along x (0.030-0.037 x 0.046-0.057), 0.107-0.146 tall.
+    "salad_dressing": Grasp(bottom=0.073, top=0.073, fingers=_ALONG_X),
+    "ketchup": Grasp(bottom=0.072, top=0.073, fingers=_ALONG_X),
+    "bbq_sauce": Grasp(bottom=0.055, top=0.052, fingers=_ALONG_X),
+    # Flat boxes, 0.076-0.082 x 0.040-0.046, 0.018-0.027 tall.
+    "cream_cheese": Grasp(bottom=0.009, top=0.009, fingers=_ACROSS_BOX),
+    "butter": Grasp(bottom=0.009, top=0.009, fingers=_ACROSS_BOX),
+    "chocolate_pudding": Grasp(bottom=0.013, top=0.014, fingers=_ACROSS_BOX),
+}
+
+_TASK_RE = re.compile(r"^pick_up_the_(?P<obj>[a-z_]+?)_and_place_it_in_the_basket$")
+
+
+def libero_object_name(libero_task: str) -> str:
+    """The object of a libero_object task from its LIBERO name (its bddl file's stem).
+
+    Raises:
+        ValueError: for a name that is not a libero_object pick-and-place task, or an object
+            without an entry in :data:`GRASPS`.
+    """
+    match = _TASK_RE.match(libero_task)
+    if match is None or match["obj"] not in GRASPS:
+        raise ValueError(
+            f"no libero_object expert for LIBERO task {libero_task!r}; known objects: "
+            f"{', '.join(GRASPS)}"
+        )
+    return match["obj"]
+
+
+def _obj(obs: Observation) -> np.ndarray:
+    return obs.object_pos[:3]
+
+
+def _basket(obs: Observation) -> np.ndarray:
+    return obs.object_pos[3:6]
+
+
+def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
+    """``v`` scaled down to norm ``limit`` if longer."""
+    n = float(np.linalg.norm(v))
+    return v if n <= limit else v * (limit / n)
+
+
+def libero_object_expert(task: str, obj: str) -> WaypointExpert:
+    """The waypoint expert for registered task ``task``, whose object is ``obj`` (a GRASPS key)."""
+    g = GRASPS[obj]
+    yaw = lambda obs, memo: g.fingers  # noqa: E731 - a constant target
+
+    def above(obs: Observation, memo: dict) -> np.ndarray:
+        # Over the object with the hand's underside 3 cm above its top, never lower than now.
+        z = _obj(obs)[2] + g.top + _HAND_ABOVE_SITE + 0.03
+        return np.array([*_obj(obs)[:2], max(obs.eef_pos[2], z)])
+
+    def grasp(obs: Observation, memo: dict) -> np.ndarray:
+        return np.array([*_obj(obs)[:2], max(_obj(obs)[2] + g.grasp_dz(), _MIN_GRASP_Z)])
+
+    def travel_z(obs: Observation, memo: dict) -> float:
+        # The eef height at which the object's bottom (as grasped) clears the basket rim.
+        bottom = memo["obj_at_grasp"][2] - g.bottom
+        rim = _basket(obs)[2] + _BASKET_RIM + _RIM_CLEARANCE
+        return min(memo["grasp"][2] + rim - bottom, _MAX_TRAVEL_Z)
+
+    def lift(obs: Observation, memo: dict) -> np.ndarray:
+        return np.array([*memo["grasp"][:2], travel_z(obs, memo)])
+
+    def carry(obj_z):
+        # Put the object (not the hand) at obj_z over the basket centre: target + (eef - object),
+        # so a grasp that slipped or tilted still lands the object's origin there. The hand-object
+        # offset is bounded (by the object's size), so an object that was not picked up sends the
+        # hand over the basket, not chasing the object's offset out of reach.
+        def f(obs: Observation, memo: dict) -> np.ndarray:
+            target = np.array([*_basket(obs)[:2], obj_z(obs, memo)])
+            return target + _clip_norm(obs.eef_pos - _obj(obs), max(g.bottom, g.top) + _MAX_SLIP)
+
+        return f
+
+    def high_obj_z(obs: Observation, memo: dict) -> float:
+        return travel_z(obs, memo) - memo["grasp"][2] + memo["obj_at_grasp"][2]
+
+    def drop_obj_z(obs: Observation, memo: dict) -> float:
+        return _basket(obs)[2] + _DROP_BOTTOM + g.bottom
+
+    def remember_grasp(obs: Observation, memo: dict) -> None:
+        memo["grasp"] = obs.eef_pos.copy()
+        memo["obj_at_grasp"] = _obj(obs).copy()
+
+    return WaypointExpert(
+        task,
+        [
+            Phase("above", above, OPEN, tol=0.015, max_steps=60, yaw=yaw),
+            Phase(
+                "descend", grasp, OPEN, tol=0.004, max_steps=40, speed=0.6, gain=2.0,
+                remember=remember_grasp, yaw=yaw,
+            ),
+            Phase("close", _hold("grasp"), CLOSE, tol=1.0, min_steps=8, max_steps=8),
+            Phase("lift", lift, CLOSE, tol=0.02, max_steps=60),
+            Phase("carry", carry(high_obj_z), CLOSE, tol=0.02, max_steps=80),
+            Phase(
+                "lower", carry(drop_obj_z), CLOSE, tol=0.015, max_steps=40, speed=0.5,
+                remember=_store_eef("release"),
+            ),
+            Phase("release", _here, OPEN, tol=1.0, min_steps=6, max_steps=6),
+            Phase("retreat", lambda o, m: m["release"] + np.array([0, 0, 0.1]), OPEN, tol=0.0,
+                  max_steps=10**9),
+        ],
+    )
+
+
+def make_libero_expert(spec: TaskSpec) -> WaypointExpert:
+    """The scripted expert for LIBERO task ``spec`` (``experts.make_expert`` sends LIBERO tasks here).
+
+    Raises:
+        NotImplementedError: a task outside libero_object (no expert yet).
+    """
+    if spec.suite != "libero_object":
+        raise NotImplementedError(
+            f"no scripted expert for task {spec.name!r}: LIBERO experts cover libero_object only"
+        )
+    return libero_object_expert(spec.name, libero_object_name(spec.env_name))
