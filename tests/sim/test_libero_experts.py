@@ -1,0 +1,97 @@
+"""The libero_object scripted expert (pave_core.sim.libero_experts): scripted episodes succeed.
+
+The full measurement (10 tasks x 50 episodes, both splits) is benchmarks/bench_libero_experts.py;
+here one task, cameras off (rendering does not change the physics). libero_object.1 (cream
+cheese) is the hardest grasp: a flat box taken with the fingers turned, next to a tall neighbour.
+"""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("libero", reason="LIBERO not installed (the 'libero' extra)")
+
+from pave_core.episodes.splits import init_state_ids  # noqa: E402
+from pave_core.sim.experts import finger_axis_angle, make_expert  # noqa: E402
+from pave_core.sim.libero_experts import GRASPS, libero_object_name  # noqa: E402
+from pave_core.sim.tasks import get_task, task_names  # noqa: E402
+
+pytestmark = pytest.mark.sim
+
+TASK = "libero_object.1"
+
+
+@pytest.fixture(scope="module")
+def env():
+    from pave_core.sim.env import make_env
+
+    with make_env(TASK, render=False) as e:
+        yield e
+
+
+def run_episode(env, init_id):
+    """One expert episode to success or the step limit: (success, actions, pad angle at grasp)."""
+    expert = make_expert(TASK)
+    obs = env.reset(init_id)
+    expert.reset(obs)
+    actions, pads = [], None
+    for _ in range(env.horizon):
+        a = expert.act(obs)
+        actions.append(a)
+        if expert.phase == "close" and pads is None:
+            pads = (_pad_angle(env), finger_axis_angle(obs.eef_quat))
+        res = env.step(a, render=False)
+        obs = res.observation
+        if res.success:
+            return True, np.array(actions), pads
+    return False, np.array(actions), pads
+
+
+def _pad_angle(env) -> float:
+    """Direction (world xy, modulo pi) of the line between the two finger pads, from the sim."""
+    model, data = env.raw.sim.model, env.raw.sim.data
+    p1, p2 = (data.geom_xpos[model.geom_name2id(f"gripper0_right_finger{i}_pad_collision")] for i in (1, 2))
+    v = p2 - p1
+    return float(np.arctan2(v[1], v[0]))
+
+
+def _wrapped(a: float) -> float:
+    return float((a + np.pi / 2) % np.pi - np.pi / 2)
+
+
+@pytest.mark.parametrize("split", ["demo", "heldout"])
+def test_expert_succeeds_within_step_limit(env, split):
+    # heldout offset 1: a fixed state where the hand, with the fingers along y, lands on the
+    # neighbouring tomato-sauce can and the grasp misses.
+    init_id = init_state_ids(split, 1, offset=1)[0]
+    ok, actions, pads = run_episode(env, init_id)
+    assert ok, f"{TASK} expert failed on init_state_id={init_id}"
+    assert len(actions) <= get_task(TASK).horizon == 280
+    assert actions.shape[1] == 7 and actions.dtype == np.float32
+    assert np.all(np.abs(actions) <= 1.0)
+    assert set(np.unique(actions[:, 6])) <= {-1.0, 1.0}
+    assert np.all(actions[:, 3:5] == 0.0)  # no roll or pitch
+    # At the grasp the fingers are where the table says, measured on the pads themselves (the
+    # Observation's eef_quat is the hand's frame, whose y axis is the finger line).
+    pad_angle, quat_angle = pads
+    assert abs(_wrapped(pad_angle - quat_angle)) < 0.05
+    assert abs(_wrapped(pad_angle - GRASPS["cream_cheese"].fingers)) < 0.1
+
+
+def test_expert_deterministic(env):
+    init_id = init_state_ids("demo", 1, offset=2)[0]
+    _, a, _ = run_episode(env, init_id)
+    _, b, _ = run_episode(env, init_id)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_every_libero_object_task_has_a_grasp():
+    names = [t for t in task_names() if get_task(t).suite == "libero_object"]
+    assert len(names) == 10
+    assert sorted(libero_object_name(get_task(t).env_name) for t in names) == sorted(GRASPS)
+
+
+def test_other_suites_and_bad_names_refused():
+    with pytest.raises(NotImplementedError, match="libero_spatial.0"):
+        make_expert("libero_spatial.0")
+    with pytest.raises(ValueError, match="pick_up_the_bowl"):
+        libero_object_name("pick_up_the_bowl")
