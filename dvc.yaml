@@ -38,6 +38,7 @@ stages:
       - pave_core/targets.py
       - pave_core/models
       - pave_core/sim/tasks.py
+      - pave_core/sim/libero_table.py
       - pave_core/artifacts.py
       - pave_core/config.py
       - pave_core/episodes
@@ -59,6 +60,7 @@ stages:
       - pave_core/targets.py
       - pave_core/models
       - pave_core/sim/tasks.py
+      - pave_core/sim/libero_table.py
       - pave_core/artifacts.py
       - pave_core/config.py
       - pave_core/runtime.py
@@ -84,6 +86,7 @@ stages:
       - pave_core/targets.py
       - pave_core/models
       - pave_core/sim/tasks.py
+      - pave_core/sim/libero_table.py
       - pave_core/artifacts.py
       - pave_core/config.py
       - pave_core/runtime.py
@@ -106,6 +109,7 @@ stages:
       - pave_core/targets.py
       - pave_core/models
       - pave_core/sim/tasks.py
+      - pave_core/sim/libero_table.py
       - pave_core/artifacts.py
       - pave_core/config.py
       - pave_core/runtime.py
@@ -167,6 +171,7 @@ stages:
       - pave_core/targets.py
       - pave_core/models
       - pave_core/sim/tasks.py
+      - pave_core/sim/libero_table.py
       - pave_core/artifacts.py
       - pave_core/config.py
       - pave_core/runtime.py
@@ -287,6 +292,7 @@ stages:
         - pave_core/targets.py
         - pave_core/models
         - pave_core/sim/tasks.py
+        - pave_core/sim/libero_table.py
         - pave_core/artifacts.py
         - pave_core/config.py
         - pave_core/runtime.py
@@ -314,6 +320,7 @@ stages:
         - pave_core/targets.py
         - pave_core/models
         - pave_core/sim/tasks.py
+        - pave_core/sim/libero_table.py
         - pave_core/artifacts.py
         - pave_core/config.py
         - pave_core/runtime.py
@@ -339,6 +346,7 @@ stages:
         - pave_core/targets.py
         - pave_core/models
         - pave_core/sim/tasks.py
+        - pave_core/sim/libero_table.py
         - pave_core/artifacts.py
         - pave_core/config.py
         - pave_core/runtime.py
@@ -371,6 +379,7 @@ stages:
         - pave_core/targets.py
         - pave_core/models
         - pave_core/sim/tasks.py
+        - pave_core/sim/libero_table.py
         - pave_core/artifacts.py
         - pave_core/config.py
         - pave_core/runtime.py
@@ -400,6 +409,7 @@ stages:
         - pave_core/targets.py
         - pave_core/models
         - pave_core/sim/tasks.py
+        - pave_core/sim/libero_table.py
         - pave_core/artifacts.py
         - pave_core/config.py
         - pave_core/runtime.py
@@ -434,6 +444,7 @@ stages:
         - pave_core/targets.py
         - pave_core/models
         - pave_core/sim/tasks.py
+        - pave_core/sim/libero_table.py
         - pave_core/artifacts.py
         - pave_core/config.py
         - pave_core/runtime.py

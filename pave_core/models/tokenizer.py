@@ -33,18 +33,24 @@ def format_prompt(instruction: str, condition: Condition) -> str:
     return f"{instruction} {ADVANTAGE_PHRASES[condition]}".strip()
 
 
-def build_word_tokenizer(instructions: Sequence[str], max_vocab: int) -> PreTrainedTokenizerFast:
+def build_word_tokenizer(
+    instructions: Sequence[str], max_vocab: int, extra: Sequence[str] = ()
+) -> PreTrainedTokenizerFast:
     """Word-level tokenizer over the given instructions plus the advantage phrases.
 
     Deterministic: the vocabulary is the sorted set of lower-cased words and punctuation, after
-    [PAD]=0 and [UNK]=1, so the same instructions always give the same ids.
+    [PAD]=0 and [UNK]=1, so the same instructions always give the same ids. The words of ``extra``
+    that are not already there follow, sorted: adding instructions there (a new task family) leaves
+    every earlier word's id as it was.
     """
     normalizer = normalizers.Lowercase()
     pre_tokenizer = pre_tokenizers.Whitespace()
-    texts = [*instructions, *ADVANTAGE_PHRASES.values()]
-    words = sorted(
-        {piece for text in texts for piece, _ in pre_tokenizer.pre_tokenize_str(normalizer.normalize_str(text))}
-    )
+
+    def pieces(texts: Sequence[str]) -> set[str]:
+        return {piece for text in texts for piece, _ in pre_tokenizer.pre_tokenize_str(normalizer.normalize_str(text))}
+
+    words = sorted(pieces([*instructions, *ADVANTAGE_PHRASES.values()]))
+    words += sorted(pieces(extra) - set(words))
     vocab = {_PAD: 0, _UNK: 1} | {word: i + 2 for i, word in enumerate(words)}
     if len(vocab) > max_vocab:
         raise ValueError(f"word vocabulary of {len(vocab)} exceeds the backbone's vocab_size {max_vocab}")

@@ -55,7 +55,7 @@ from typing import Any, Callable
 import numpy as np
 
 from pave_core.episodes.splits import SPLIT_BLOCK, SPLITS, split_of
-from pave_core.sim.env import CONTROL_FREQ, SimEnv, _import_robosuite
+from pave_core.sim.env import CONTROL_FREQ, SimEnv, _import_robosuite, build_seed
 from pave_core.sim.tasks import LIBERO_FIXED_STATES, TaskSpec
 
 __all__ = [
@@ -292,21 +292,29 @@ class LiberoEnv(SimEnv):
         from libero.libero.envs.env_wrapper import ControlEnv
 
         bddl = libero_bddl_file(spec.suite, spec.index)
-        with _quiet():
-            wrapper = ControlEnv(
-                bddl_file_name=str(bddl),
-                # robosuite's default Panda composite config with the OSC_POSE arm (LIBERO's choice)
-                controller="OSC_POSE",
-                use_camera_obs=False,
-                has_renderer=False,
-                has_offscreen_renderer=False,  # we render ourselves (CameraRenderer)
-                control_freq=CONTROL_FREQ,
-                horizon=spec.horizon + SETTLE_STEPS,
-                ignore_done=True,  # the caller owns the horizon
-                hard_reset=False,  # keep model, sim and GL context across resets (LIBERO: True)
-            )
-        self._wrapper = wrapper
-        return wrapper.env
+        # The build draws nothing random that we observe (a fresh process gives the same rollouts),
+        # but LIBERO's samplers use NumPy's global RNG: seed it per task for the build too, so a
+        # build can never depend on the caller's RNG state, and restore it.
+        saved = np.random.get_state()
+        np.random.seed(build_seed(spec.name) % 2**32)
+        try:
+            with _quiet():
+                self._wrapper = ControlEnv(
+                    bddl_file_name=str(bddl),
+                    # robosuite's default Panda composite config, OSC_POSE arm (LIBERO's choice)
+                    controller="OSC_POSE",
+                    use_camera_obs=False,
+                    has_renderer=False,
+                    has_offscreen_renderer=False,  # we render ourselves (CameraRenderer)
+                    control_freq=CONTROL_FREQ,
+                    horizon=spec.horizon + SETTLE_STEPS,
+                    ignore_done=True,  # the caller owns the horizon
+                    hard_reset=False,  # keep model, sim and GL context across resets (LIBERO: True)
+                    seed=build_seed(spec.name),  # robosuite's env.rng (re-seeded at every reset)
+                )
+        finally:
+            np.random.set_state(saved)
+        return self._wrapper.env
 
     def _object_reader(self) -> Callable[[], np.ndarray]:
         return _interest_reader(self._env)

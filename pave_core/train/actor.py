@@ -33,7 +33,7 @@ from pave_core.models.seeding import ActorSeeds
 from pave_core.models.tokenizer import build_word_tokenizer, load_tokenizer, tokenize_prompts
 from pave_core.normalizer import NORMALIZER_FILE, ActionScaling, Normalizer
 from pave_core.runtime import CPU, Runtime
-from pave_core.sim.tasks import TASKS
+from pave_core.sim.tasks import FAMILIES, TASKS
 from pave_core.targets import LOCAL_HORIZON, horizon_label
 from pave_core.train.step import actor_loss_module, actor_update
 
@@ -174,10 +174,13 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
 
 def make_tokenizer(config: ActorConfig):
     """Word-level tokenizer over every task's instruction (so it is the same in every round), or the
-    local Qwen tokenizer for a pretrained backbone."""
+    local Qwen tokenizer for a pretrained backbone. The robosuite tasks' words come first, the LIBERO
+    tasks' new words after them, so the robosuite words keep the ids they had before LIBERO was
+    registered (and an actor trained on them the same bytes)."""
     if config.backbone.pretrained_path is not None:
         return load_tokenizer(config.backbone.pretrained_path)
-    return build_word_tokenizer([task.instruction for task in TASKS.values()], config.backbone.vocab_size)
+    families = [[task.instruction for task in TASKS.values() if task.family == family] for family in FAMILIES]
+    return build_word_tokenizer(families[0], config.backbone.vocab_size, extra=[i for f in families[1:] for i in f])
 
 
 def _gather_targets(data: TrainingSet, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
