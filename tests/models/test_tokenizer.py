@@ -29,3 +29,22 @@ def test_word_tokenizer_is_deterministic_and_round_trips(tmp_path):
 def test_vocab_overflow_is_refused():
     with pytest.raises(ValueError, match="vocab_size"):
         build_word_tokenizer(["a b c d e f g h"], max_vocab=8)
+
+
+def test_extra_words_follow_and_leave_the_earlier_ids():
+    base = build_word_tokenizer(["lift the red cube"], max_vocab=64).get_vocab()
+    grown = build_word_tokenizer(["lift the red cube"], max_vocab=64, extra=["pick up the soup", "lift it"]).get_vocab()
+    assert {w: grown[w] for w in base} == base
+    assert sorted(set(grown) - set(base), key=grown.get) == ["it", "pick", "soup", "up"]
+
+
+def test_the_actor_vocabulary_keeps_the_robosuite_ids():
+    from pave_core.models import ActorConfig
+    from pave_core.sim.tasks import TASKS
+    from pave_core.train.actor import make_tokenizer
+
+    robosuite = build_word_tokenizer([t.instruction for t in TASKS.values() if t.family == "robosuite"],
+                                     max_vocab=1024).get_vocab()
+    vocab = make_tokenizer(ActorConfig()).get_vocab()
+    assert {w: vocab[w] for w in robosuite} == robosuite
+    assert {"alphabet", "basket", "drawer"} <= set(vocab)  # LIBERO's instructions are not [UNK]
