@@ -53,6 +53,7 @@ _MIN_GRASP_Z = 0.011
 # this far above a grasped object's top.
 _HAND_ABOVE_SITE = 0.03
 _TOP_CLEARANCE = 0.005
+_APPROACH_ABOVE_TOP = 0.06  # eef site over the object's top before the descent
 _MAX_TRAVEL_Z = 0.42  # the arm's comfortable reach above the basket
 _MAX_SLIP = 0.03  # how far a held object's origin may be from the eef beyond its extent
 
@@ -131,10 +132,12 @@ def libero_object_name(libero_task: str) -> str:
 
 
 def _obj(obs: Observation) -> np.ndarray:
+    """The target object's position: the first of the adapter's objects of interest (bddl order)."""
     return obs.object_pos[:3]
 
 
 def _basket(obs: Observation) -> np.ndarray:
+    """The basket's position: the second object of interest in every libero_object bddl."""
     return obs.object_pos[3:6]
 
 
@@ -150,8 +153,9 @@ def libero_object_expert(task: str, obj: str) -> WaypointExpert:
     yaw = lambda obs, memo: g.fingers  # noqa: E731 - a constant target
 
     def above(obs: Observation, memo: dict) -> np.ndarray:
-        # Over the object with the hand's underside 3 cm above its top, never lower than now.
-        z = _obj(obs)[2] + g.top + _HAND_ABOVE_SITE + 0.03
+        # Over the object, the fingertips 5 cm above its top (the eef site 6 cm), never lower
+        # than now: the hand does not sweep down through the neighbours on its way.
+        z = _obj(obs)[2] + g.top + _APPROACH_ABOVE_TOP
         return np.array([*_obj(obs)[:2], max(obs.eef_pos[2], z)])
 
     def grasp(obs: Observation, memo: dict) -> np.ndarray:

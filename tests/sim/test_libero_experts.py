@@ -55,6 +55,7 @@ def _pad_angle(env) -> float:
 
 
 def _wrapped(a: float) -> float:
+    """An angle between two undirected lines, in [-pi/2, pi/2)."""
     return float((a + np.pi / 2) % np.pi - np.pi / 2)
 
 
