@@ -39,6 +39,7 @@ from pave_core.episodes.mcap_episode import (CONTROL_PERIOD_NS, Episode, Episode
                                              read_episode)
 from pave_core.episodes.splits import SPLITS, init_state_ids
 from pave_core.sim.env import Observation
+from pave_core.sim.tasks import TASKS
 
 CODEBASE_VERSION = "v3.0"
 INFO_FILE = "meta/info.json"
@@ -121,6 +122,20 @@ def state_to_proprio(state: np.ndarray, layout: str) -> np.ndarray:
         quat = axisangle_to_quat(state[:, 3:6])
         return np.concatenate([state[:, :3], quat, state[:, 6:8]], axis=1).astype(np.float32)
     raise LeRobotFormatError(f"unknown state layout {layout!r} (known: {', '.join(STATE_LAYOUTS)})")
+
+
+# The suites of openpi's LIBERO dataset, whose 40 instructions are distinct; libero_90 repeats some
+# of them in other scenes, so its tasks are named by --task only.
+_NAMED_BY_INSTRUCTION = {spec.instruction.lower(): name for name, spec in TASKS.items()
+                         if spec.family == "robosuite" or spec.suite in ("libero_spatial", "libero_object",
+                                                                        "libero_goal", "libero_10")}
+
+
+def registered_task(instruction: str) -> str | None:
+    """The registered task (pave_core/sim/tasks.py) given ``instruction``, e.g. ``libero_object.0``
+    for "pick up the alphabet soup and place it in the basket", so imported LIBERO demos join the
+    episodes our env collects for that task; None for an instruction of no registered task."""
+    return _NAMED_BY_INSTRUCTION.get(" ".join(instruction.lower().split()))
 
 
 def task_slug(instruction: str) -> str:
@@ -730,7 +745,8 @@ def import_dataset(src: Path | str, out: Path | str, keys: KeyMap = PRESETS["lib
                 raise source.fail(episode.data_file, f"episode {episode.index}: task_index {task_index} is not in "
                                                      f"{TASKS_FILE}")
             instruction = tasks[task_index]
-            name = task or exported.get(episode.index, {}).get("task") or task_slug(instruction)
+            name = (task or exported.get(episode.index, {}).get("task") or registered_task(instruction)
+                    or task_slug(instruction))
             job = EpisodeJob(name, init_state_id, "demo", 0)
             proprio = state_to_proprio(source.vectors(frames, keys.state, STATE_LAYOUTS[keys.state_layout], episode),
                                        keys.state_layout)

@@ -192,13 +192,13 @@ def _write_video(path, frames):
         container.mux(stream.encode())
 
 
-def _libero_dataset(root, lengths=(4, 3), video=False):
+def _libero_dataset(root, lengths=(4, 3), video=False, tasks=("put the bowl on the plate", "open the drawer")):
     """openpi's LIBERO conversion in miniature, written field by field in the v3 layout: image and
     wrist_image as PNG structs (or, with ``video``, in one MP4 per camera), state 8 (eef pos,
     axis-angle, gripper), actions 7, fps 10, two tasks; tasks.parquet as LeRobot 0.4 writes it
     (the task strings in pandas' unnamed index column)."""
     rng = np.random.default_rng(1)
-    tasks = ["put the bowl on the plate", "open the drawer"]
+    tasks = list(tasks)
     cameras = {"image": 0, "wrist_image": 60}  # key -> the shift of its pictures
     image = {"dtype": "video" if video else "image", "shape": [SIZE, SIZE, 3], "names": ["height", "width", "channel"]}
     info = {"codebase_version": "v3.0", "robot_type": "panda", "total_episodes": len(lengths),
@@ -257,7 +257,7 @@ def test_a_libero_dataset_imports_as_demonstrations(tmp_path):
     artifact = open_artifact(out, "collection")
     manifest = read_manifest(artifact, "demo").sort("init_state_id").to_dicts()
     assert [(r["task"], r["instruction"], r["length"], r["outcome"], r["init_state_id"]) for r in manifest] == [
-        ("put_the_bowl_on_the_plate", "put the bowl on the plate", 3, "success", 500_000),
+        ("libero_goal.8", "put the bowl on the plate", 3, "success", 500_000),  # a registered task's instruction
         ("open_the_drawer", "open the drawer", 2, "success", 500_001)]
     first = read_episode(artifact.file(manifest[0]["file"]))
     # N frames -> N - 1 steps: the last frame's action has no observation after it
@@ -270,6 +270,15 @@ def test_a_libero_dataset_imports_as_demonstrations(tmp_path):
     assert artifact.meta["source"]["lerobot_v3"]["files"]["data/chunk-000/file-000.parquet"] == \
         sha256_file(tmp_path / "libero/data/chunk-000/file-000.parquet")
     assert artifact.meta["source"]["lerobot_v3"]["state_dim"] == 8 and artifact.meta["source"]["lerobot_v3"]["fps"] == 10
+
+
+def test_an_instruction_of_a_registered_libero_task_imports_under_that_task(tmp_path):
+    _libero_dataset(tmp_path / "libero", tasks=("pick up the alphabet soup and place it in the basket",
+                                                "Turn on the  stove"))
+    manifest = read_manifest(open_artifact(import_dataset(tmp_path / "libero", tmp_path / "demo"), "collection"),
+                             "demo").sort("init_state_id")
+    # libero_90.20 and .44 give the stove instruction too, in other scenes: the 4 standard suites decide
+    assert manifest["task"].to_list() == ["libero_object.0", "libero_goal.7"]
 
 
 def test_images_are_kept_as_they_are_without_mirror(tmp_path):
