@@ -20,7 +20,7 @@ export DVC_NO_ANALYTICS := 1
 export HF_HUB_OFFLINE := 1
 export PATH := $(abspath $(VENV))/bin:$(PATH)
 
-.PHONY: install run test smoke lift bench
+.PHONY: install run test smoke lift libero bench
 
 $(INSTALLED): pyproject.toml
 	scripts/system-deps.sh
@@ -49,6 +49,11 @@ smoke: install
 # Demos, base actor and 3 evolution rounds on Lift only (conf/profile/lift.yaml), in data/lift.
 lift: install
 	scripts/workspace.sh lift data/lift
+
+# LIBERO's libero_object suite: demos, base actor, one round and evaluation on its fixed init
+# states (conf/profile/libero.yaml, docs/libero.md), in data/libero.
+libero: install
+	scripts/workspace.sh libero data/libero
 
 bench: install
 	$(PY) benchmarks/bench_collect.py --out benchmarks/results/collect.json

@@ -42,3 +42,8 @@ def test_block_round_trip(tmp_path):
     write_block(page, "x", ["python", "scripts/t.py", "--write", "p.md"], "| t |")
     assert page.read_text() == "a\n" + block("x", ["python", "scripts/t.py", "--write", "p.md"], "| t |") + "\nb\n"
     assert block_command(blocks(page.read_text())["x"]) == ["python", "scripts/t.py", "--write", "p.md"]
+
+
+def test_the_readme_stays_a_users_page_of_at_most_300_lines():
+    """Experiment records belong in docs/; the README keeps to running, configuring and extending."""
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 300

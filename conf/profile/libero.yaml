@@ -1,0 +1,40 @@
+# @package _global_
+# LIBERO's libero_object suite end to end on a 2-core CPU (`make libero`, workspace data/libero):
+# scripted demos of its 10 pick-and-place tasks, base actor, one round, evaluation on the first of
+# LIBERO's fixed init states (the heldout split, docs/libero.md). Sized for the loop's cost, not for
+# success rates: 5 demos and 1,000 updates per task family are far below what the suite needs.
+rounds: 1
+
+sim:
+  tasks: [libero_object.0, libero_object.1, libero_object.2, libero_object.3, libero_object.4,
+          libero_object.5, libero_object.6, libero_object.7, libero_object.8, libero_object.9]
+
+collect_demo:
+  # the scripted expert solves every libero_object task (benchmarks/bench_libero_experts.py)
+  episodes_per_task: 5
+
+actor:
+  steps: 1000
+  # Lift is not in the task list: no curriculum
+  curriculum_tasks: []
+  curriculum_steps: 0
+
+evolve:
+  steps: 1000
+
+collect_rollouts:
+  episodes_per_task: 4
+
+critic:
+  steps: 500
+
+evaluate:
+  # LIBERO's protocol is all 50 fixed states per task; the first 5 here
+  episodes_per_task: 5
+
+conditions:
+  episodes_per_task: 5
+
+robustness:
+  # the seven dimensions are written for the robosuite scenes (docs/libero.md)
+  dimensions: []
