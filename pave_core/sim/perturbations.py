@@ -202,6 +202,15 @@ DIMENSIONS: dict[str, type[Perturbation]] = {
 }
 
 
+def unsupported_reason(dimension: str, task: str) -> str | None:
+    """Why ``dimension`` cannot perturb ``task`` (None: it can). The paraphrases are written for the
+    robosuite tasks: a LIBERO task has none, and the suite would otherwise stop at its first
+    episode. (The tint finds LIBERO's floor and wall materials, ``floorplane`` and ``walls_mat``.)"""
+    if dimension == "language" and task not in PARAPHRASES:
+        return "no paraphrases of its instruction (PARAPHRASES)"
+    return None
+
+
 def episode_rng(seed: int, dimension: str, task: str, init_state_id: int) -> np.random.Generator:
     digest = hashlib.sha256(f"pave-perturb/{seed}/{dimension}/{task}/{init_state_id}".encode()).digest()
     return np.random.default_rng(int.from_bytes(digest[:8], "little"))

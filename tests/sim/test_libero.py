@@ -204,3 +204,31 @@ def test_objects_of_interest_with_a_region():
         # only the movable one has a body a layout shift may move
         assert object_body_ids("libero_goal.2", raw) == [raw.obj_body_id["wine_bottle_1"]]
         assert o.agentview.shape == (64, 64, 3) and not o.agentview.any()  # render=False: blank images
+
+
+def test_a_robustness_dimension_without_a_libero_version_is_refused_before_anything_is_written(tmp_path):
+    import yaml
+
+    import stages.robustness
+    from pave_core.config import compose_params_yaml
+    from pave_core.sim.perturbations import DIMENSIONS, unsupported_reason
+    from stages.common import StageError
+
+    assert [d for d in DIMENSIONS if unsupported_reason(d, TASK)] == ["language"]
+    assert not any(unsupported_reason(d, "Lift") for d in DIMENSIONS)
+    params = yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=libero", "robustness.dimensions=[camera,language]"]))
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    with pytest.raises(StageError, match="^robustness.dimensions: language cannot perturb libero_object.0: no paraph"):
+        stages.robustness.run(0, tmp_path / "params.yaml", tmp_path / "data")
+    assert not (tmp_path / "data").exists()  # refused before anything is written
+
+
+def test_the_background_tint_reaches_libero_floor_and_walls():
+    from pave_core.sim.perturbations import PerturbedEnvSpec
+
+    images = []
+    for strength in (0.0, 1.0):
+        perturbed = PerturbedEnvSpec("background", strength, 0, 32).build(TASK)
+        images.append(perturbed.reset(HELDOUT).agentview.astype(int))
+        perturbed.close()
+    assert (np.abs(images[0] - images[1]).sum(-1) > 0).mean() > 0.5  # floor and walls fill most of the view
