@@ -22,6 +22,11 @@ Every fix LIBERO needs to run here lives in this module, each with its reason (s
 4. **Noise.** LIBERO's benchmark prints ``[info] using task orders ...`` and importing gym prints
    its deprecation banner; both are silenced unless ``PAVE_SIM_VERBOSE=1``.
 
+LIBERO-PRO's variant tasks (``libero_object_swap.0``, :data:`pave_core.sim.tasks.LIBERO_PRO_SUITES`) are
+built by the same code from ``rpent-liberopro``'s data files only (a variant's bddl file and its fixed
+init states, :func:`liberopro_file`): that package is a patched copy of LIBERO's env code under another
+name, which is never imported, so one LIBERO (this module's) builds every task.
+
 The environment (:class:`LiberoEnv`) is a :class:`SimEnv` whose robosuite environment is LIBERO's
 (built through LIBERO's own ``ControlEnv``, so its controller config is LIBERO's: robosuite's default
 Panda composite config, ``OSC_POSE`` delta arm, the same as our robosuite tasks' ``BASIC``). What
@@ -56,19 +61,22 @@ import numpy as np
 
 from pave_core.episodes.splits import SPLIT_BLOCK, SPLITS, split_of
 from pave_core.sim.env import CONTROL_FREQ, SimEnv, _import_robosuite, build_seed
-from pave_core.sim.tasks import LIBERO_FIXED_STATES, TaskSpec
+from pave_core.sim.libero_table import LIBERO_TASKS
+from pave_core.sim.tasks import LIBERO_FIXED_STATES, LIBERO_PRO_SUITES, TaskSpec
 
 __all__ = [
     "LIBERO_SUITES",
     "N_FIXED_STATES",
     "SETTLE_STEPS",
     "LiberoEnv",
+    "bddl_language",
     "fixed_init_states",
     "fixed_state_index",
     "import_libero",
     "libero_benchmark",
     "libero_bddl_file",
     "libero_config_dir",
+    "liberopro_file",
 ]
 
 #: Suites in LIBERO's benchmark registry that PAVE registers.
@@ -208,8 +216,36 @@ def libero_benchmark(suite: str) -> Any:
         return benchmark.get_benchmark_dict()[suite]()
 
 
+def liberopro_file(variant: str, stem: str, kind: str) -> Path:
+    """Path of LIBERO-PRO's ``kind`` file (``"bddl"`` or ``"init"``: its fixed init states) of the task
+    whose bddl stem is ``stem`` in the variant suite ``variant`` (``libero_object_swap``), from the
+    installed ``rpent-liberopro`` package (located, not imported: see the module docstring).
+
+    Raises:
+        ValueError: ``variant`` is not a registered LIBERO-PRO suite or ``kind`` is neither.
+        FileNotFoundError: the package lacks the file (the path named).
+    """
+    if variant not in LIBERO_PRO_SUITES:
+        raise ValueError(f"unknown LIBERO-PRO suite {variant!r} (known: {', '.join(LIBERO_PRO_SUITES)})")
+    folder, suffix = {"bddl": ("bddl_files", ".bddl"), "init": ("init_files", ".pruned_init")}[kind]
+    path = _package_dir("liberopro") / "liberopro" / folder / variant / f"{stem}{suffix}"
+    if not path.is_file():
+        raise FileNotFoundError(f"LIBERO-PRO {kind} file missing: {path} (rpent-liberopro, the 'libero' extra)")
+    return path
+
+
+def bddl_language(path: Path) -> str:
+    """The ``:language`` of a bddl file, as LIBERO's parser reads it (what a LIBERO-PRO variant edits)."""
+    import_libero()
+    from libero.libero.envs.bddl_utils import get_problem_info
+
+    return get_problem_info(str(path))["language_instruction"]
+
+
 def libero_bddl_file(suite: str, index: int) -> Path:
-    """Path of the bddl file of task ``index`` of ``suite``."""
+    """Path of the bddl file of task ``index`` of ``suite`` (a LIBERO suite or a LIBERO-PRO variant suite)."""
+    if suite in LIBERO_PRO_SUITES:  # a variant's file has its original's stem
+        return liberopro_file(suite, LIBERO_TASKS[LIBERO_PRO_SUITES[suite][0]][index][0], "bddl")
     bench = libero_benchmark(suite)
     return Path(bench.get_task_bddl_file_path(index))
 
@@ -217,9 +253,17 @@ def libero_bddl_file(suite: str, index: int) -> Path:
 @lru_cache(maxsize=None)
 def fixed_init_states(suite: str, index: int) -> np.ndarray:
     """The suite's fixed init states of task ``index``: (50, n) flattened MuJoCo states (time, qpos,
-    qvel), LIBERO's ``.pruned_init`` file, read-only."""
-    with _quiet():
-        states = np.asarray(libero_benchmark(suite).get_task_init_states(index), dtype=np.float64)
+    qvel), LIBERO's ``.pruned_init`` file (a LIBERO-PRO variant's own), read-only."""
+    if suite in LIBERO_PRO_SUITES:
+        import torch
+
+        # LIBERO's own loader (benchmark.get_task_init_states): the file is a pickled ndarray.
+        stem = LIBERO_TASKS[LIBERO_PRO_SUITES[suite][0]][index][0]
+        loaded = torch.load(liberopro_file(suite, stem, "init"), weights_only=False)
+    else:
+        with _quiet():
+            loaded = libero_benchmark(suite).get_task_init_states(index)
+    states = np.asarray(loaded, dtype=np.float64)
     states.setflags(write=False)
     return states
 

@@ -6,6 +6,10 @@
   is a file-name component (episode ids, MCAP and GIF names) and a Hydra/YAML key, so it has no
   ``/``; in a Hydra override give per-task keys as a dict (``++sim.horizon={libero_object.0:300}``),
   since a dotted key path would split at the ``.``.
+* LIBERO-PRO's perturbed variants of four of those suites, as suites of their own named
+  ``<suite>_<perturbation>`` (LIBERO-PRO's names): ``libero_object_swap.0`` is ``libero_object.0``
+  with its objects' initial positions swapped (``swap``), ``_lan`` its instruction paraphrased, ``_task``
+  a different task in the same scene. Evaluation tasks: their ``original`` names the task they perturb.
 
 This module is import-light on purpose: it does not import robosuite, mujoco or libero, so task
 names and horizons can be listed without building a simulator. LIBERO's task list and instructions
@@ -17,12 +21,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pave_core.sim.libero_table import LIBERO_TASKS
+from pave_core.sim.libero_table import LIBERO_PRO_TASKS, LIBERO_TASKS
 
 __all__ = [
     "FAMILIES",
     "LIBERO_FIXED_STATES",
     "LIBERO_HORIZONS",
+    "LIBERO_PRO_SUITES",
     "TaskSpec",
     "TASKS",
     "UnknownTaskError",
@@ -48,6 +53,17 @@ LIBERO_HORIZONS = {
 }
 
 
+#: LIBERO-PRO's variant suites PAVE registers: ``{variant suite: (LIBERO suite, perturbation)}``, the
+#: files from ``rpent-liberopro``. swap: objects' initial positions exchanged; lan: the instruction
+#: paraphrased; task: another task in the same scene. Its fourth perturbation, ``object`` (objects
+#: replaced by recoloured/resized ones), needs object classes that rpent-libero lacks (docs/libero.md).
+LIBERO_PRO_SUITES = {
+    f"{suite}_{perturbation}": (suite, perturbation)
+    for suite in ("libero_spatial", "libero_object", "libero_goal", "libero_10")
+    for perturbation in ("swap", "lan", "task")
+}
+
+
 class UnknownTaskError(ValueError):
     """Raised for a task name that is not in :data:`TASKS`."""
 
@@ -67,8 +83,11 @@ class TaskSpec:
         family: which family builds the environment (:data:`FAMILIES`).
         suite: LIBERO suite (``libero_object`` ...); None for robosuite tasks.
         index: the task's index in its LIBERO suite (task order 0); None for robosuite tasks.
+        original: for a LIBERO-PRO variant, the registry name of the task it perturbs (same index in
+            the unperturbed suite); None otherwise.
 
-    For a LIBERO task ``env_name`` is LIBERO's task name (its bddl file's stem).
+    For a LIBERO task ``env_name`` is LIBERO's task name (its bddl file's stem; a LIBERO-PRO variant's
+    file has its original's stem).
     """
 
     name: str
@@ -78,6 +97,7 @@ class TaskSpec:
     family: str = "robosuite"
     suite: str | None = None
     index: int | None = None
+    original: str | None = None
 
 
 def libero_task_name(suite: str, index: int) -> str:
@@ -114,12 +134,29 @@ TASKS.update(
         for i, (env_name, instruction) in enumerate(tasks)
     )
 )
+TASKS.update(
+    (spec.name, spec)
+    for spec in (
+        TaskSpec(
+            libero_task_name(variant, i), env_name, instruction, horizon=LIBERO_HORIZONS[suite],
+            family="libero", suite=variant, index=i, original=libero_task_name(suite, i),
+        )
+        for variant, (suite, _) in LIBERO_PRO_SUITES.items()
+        for i, env_name, instruction in LIBERO_PRO_TASKS[variant]
+    )
+)
 
 
 def _valid_names() -> str:
-    """Every registered name, LIBERO suites as ranges (``libero_object.0`` .. ``libero_object.9``)."""
+    """Every registered name, LIBERO suites as ranges (``libero_object.0`` .. ``libero_object.9``; a
+    LIBERO-PRO suite's missing variants named)."""
     parts = [name for name, spec in TASKS.items() if spec.family != "libero"]
     parts += [f"{suite}.0 .. {suite}.{len(tasks) - 1}" for suite, tasks in LIBERO_TASKS.items()]
+    for variant, (suite, _) in LIBERO_PRO_SUITES.items():
+        present = {row[0] for row in LIBERO_PRO_TASKS[variant]}
+        absent = [str(i) for i in range(len(LIBERO_TASKS[suite])) if i not in present]
+        parts.append(f"{variant}.0 .. {variant}.{len(LIBERO_TASKS[suite]) - 1}"
+                     + (f" (not {', '.join(absent)})" if absent else ""))
     return ", ".join(parts)
 
 

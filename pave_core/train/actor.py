@@ -176,10 +176,13 @@ def make_tokenizer(config: ActorConfig):
     """Word-level tokenizer over every task's instruction (so it is the same in every round), or the
     local Qwen tokenizer for a pretrained backbone. The robosuite tasks' words come first, the LIBERO
     tasks' new words after them, so the robosuite words keep the ids they had before LIBERO was
-    registered (and an actor trained on them the same bytes)."""
+    registered (and an actor trained on them the same bytes). LIBERO-PRO's variants are left out: they
+    are evaluation conditions, so their new words (paraphrases) are [UNK] like the robustness suite's,
+    and registering them changed no id."""
     if config.backbone.pretrained_path is not None:
         return load_tokenizer(config.backbone.pretrained_path)
-    families = [[task.instruction for task in TASKS.values() if task.family == family] for family in FAMILIES]
+    families = [[task.instruction for task in TASKS.values() if task.family == family and task.original is None]
+                for family in FAMILIES]
     return build_word_tokenizer(families[0], config.backbone.vocab_size, extra=[i for f in families[1:] for i in f])
 
 
