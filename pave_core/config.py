@@ -15,7 +15,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from pave_core.artifacts import sha256_json
-from pave_core.sim.tasks import LIBERO_FIXED_STATES, get_task
+from pave_core.sim.tasks import LIBERO_FIXED_STATES, LIBERO_PRO_DIMENSIONS, get_task, liberopro_variant
 
 
 class ConfigError(ValueError):
@@ -45,6 +45,10 @@ class SimParams(_Section):
     def _known_tasks(cls, tasks: list[str]) -> list[str]:
         for name in tasks:
             _check_task(name)
+            original = get_task(name).original
+            if original is not None:  # no expert, no demos: it is evaluated in its original's place
+                raise ValueError(f"{name!r} is LIBERO-PRO's variant of {original!r}, an evaluation condition: "
+                                 f"list {original!r} and add robustness.dimensions liberopro_*")
         if len(set(tasks)) != len(tasks):
             raise ValueError(f"tasks listed twice: {tasks}")
         return tasks
@@ -64,6 +68,15 @@ class SimParams(_Section):
 
 def _check_task(name: str) -> None:
     get_task(name)  # its UnknownTaskError is a ValueError, so pydantic reports it under the key
+
+
+def _has_variant(task: str, perturbation: str) -> bool:
+    """Whether ``task`` has LIBERO-PRO's ``perturbation`` variant (:func:`liberopro_variant`)."""
+    try:
+        liberopro_variant(task, perturbation)
+    except ValueError:
+        return False
+    return True
 
 
 class RuntimeParams(_Section):
@@ -315,13 +328,14 @@ class EvaluateParams(_Section):
 
 
 PerturbationDimension = Literal["camera", "robot_init", "language", "lighting", "background", "sensor_noise",
-                                "object_layout"]
+                                "object_layout", "liberopro_swap", "liberopro_lan", "liberopro_task"]
 
 
 class RobustnessParams(_Section):
     dimensions: list[PerturbationDimension] = Field(
         default=["camera", "robot_init", "language", "lighting", "background", "sensor_noise", "object_layout"],
-        description="Perturbation dimensions evaluated (LIBERO-Plus's seven; [] skips the suite).")
+        description="Perturbation dimensions evaluated (LIBERO-Plus's seven; [] skips the suite), and for LIBERO "
+        "tasks LIBERO-PRO's liberopro_swap, liberopro_lan, liberopro_task (each task's variant; docs/libero.md).")
     episodes_per_task: int = Field(default=10, ge=1, description=(
         "Held-out initial states per task and dimension: the first ones of evaluate's, so clean and "
         "perturbed episodes are paired."))
@@ -387,6 +401,17 @@ class Params(_Section):
             raise ValueError(f"LIBERO tasks {libero} have {LIBERO_FIXED_STATES} fixed held-out init states, but "
                              f"evaluate/robustness ask for {wanted} per task; set evaluate.episodes_per_task "
                              f"and robustness.episodes_per_task <= {LIBERO_FIXED_STATES}")
+        return self
+
+    @model_validator(mode="after")
+    def _liberopro_variants_exist(self) -> "Params":
+        # A liberopro_* dimension runs each task's LIBERO-PRO variant: every task needs one.
+        missing = [f"{task} ({dimension})" for dimension in self.robustness.dimensions
+                   if dimension in LIBERO_PRO_DIMENSIONS for task in self.sim.tasks
+                   if not _has_variant(task, LIBERO_PRO_DIMENSIONS[dimension])]
+        if missing:
+            raise ValueError(f"robustness.dimensions: no LIBERO-PRO variant of {', '.join(missing)} (LIBERO-PRO "
+                             "perturbs libero_spatial, libero_object, libero_goal and libero_10; docs/libero.md)")
         return self
 
     @model_validator(mode="after")

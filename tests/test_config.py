@@ -94,3 +94,23 @@ def test_libero_tasks_and_their_fifty_held_out_states():
     assert "50 fixed held-out init states" in message and "evaluate.episodes_per_task" in message
     assert parse_params({**libero, "evaluate": {"episodes_per_task": 51, "split": "dev"}}).evaluate.split == "dev"
     assert "unknown task 'libero_object.10'" in _error({"sim": {"tasks": ["libero_object.10"]}})
+
+
+def test_liberopro_dimensions_need_each_tasks_variant():
+    from typing import get_args
+
+    from pave_core.config import PerturbationDimension
+    from pave_core.sim.perturbations import DIMENSIONS
+    from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS
+
+    assert set(get_args(PerturbationDimension)) == set(DIMENSIONS) | set(LIBERO_PRO_DIMENSIONS)
+    libero = {"sim": {"tasks": ["libero_object.0", "libero_spatial.3"]},
+              "actor": {"curriculum_tasks": [], "curriculum_steps": 0}}
+    dims = ["camera", "liberopro_swap", "liberopro_lan"]
+    assert parse_params({**libero, "robustness": {"dimensions": dims}}).robustness.dimensions == dims
+    # libero_spatial_task.3's upstream bddl file is malformed (not registered); Lift has no variant
+    message = _error({**libero, "robustness": {"dimensions": ["liberopro_task"]}})
+    assert "no LIBERO-PRO variant of libero_spatial.3 (liberopro_task)" in message and "libero_object.0" not in message
+    assert "Lift (liberopro_swap)" in _error({"robustness": {"dimensions": ["liberopro_swap"]}})
+    message = _error({**libero, "sim": {"tasks": ["libero_object_swap.0"]}})
+    assert "'libero_object_swap.0' is LIBERO-PRO's variant of 'libero_object.0', an evaluation condition" in message

@@ -16,6 +16,12 @@ object_layout   the task objects moved together on the table after the reset
 
 ``strength`` scales every magnitude (1.0 = the defaults below); 0 gives the unperturbed episode.
 The wrist camera is never moved, and no perturbation changes the task's success check.
+
+Beside them, LIBERO-PRO's perturbations (``liberopro_swap``, ``liberopro_lan``, ``liberopro_task``:
+:data:`pave_core.sim.tasks.LIBERO_PRO_DIMENSIONS`; LIBERO tasks only): the episode
+runs on the task's registered LIBERO-PRO variant (``libero_object.0`` -> ``libero_object_swap.0``) from
+the same held-out offset, i.e. the variant's own fixed init state; ``strength`` does not apply, and
+``liberopro_task`` does change the success check (that is its perturbation).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pave_core.sim.env import Observation, SimEnv, StepResult, make_env, object_body_ids
+from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS, liberopro_variant
 
 # Paraphrases keep the task's meaning; a word-level tokenizer sees the new words as [UNK], a
 # pretrained Qwen tokenizer reads them.
@@ -212,7 +219,8 @@ class PerturbedEnv:
 
     def __init__(self, env: SimEnv, dimension: str, strength: float, seed: int) -> None:
         self.env, self.dimension, self.seed = env, dimension, seed
-        self.perturbation = DIMENSIONS[dimension](strength)
+        # a LIBERO-PRO dimension's change is the env itself (the variant task): no hooks
+        self.perturbation = (Perturbation if dimension in LIBERO_PRO_DIMENSIONS else DIMENSIONS[dimension])(strength)
         self.perturbation.attach(env)
         self.instruction = env.instruction
         self._rng: np.random.Generator | None = None
@@ -247,8 +255,12 @@ class PerturbedEnvSpec:
     image_size: int = 64
 
     def __post_init__(self) -> None:
-        if self.dimension not in DIMENSIONS:
-            raise ValueError(f"unknown perturbation dimension {self.dimension!r}; known: {sorted(DIMENSIONS)}")
+        if self.dimension not in DIMENSIONS and self.dimension not in LIBERO_PRO_DIMENSIONS:
+            raise ValueError(f"unknown perturbation dimension {self.dimension!r}; known: "
+                             f"{sorted(DIMENSIONS) + sorted(LIBERO_PRO_DIMENSIONS)}")
 
     def build(self, task: str) -> PerturbedEnv:
+        """The perturbed env for ``task``; a LIBERO-PRO dimension builds ``task``'s variant."""
+        if self.dimension in LIBERO_PRO_DIMENSIONS:
+            task = liberopro_variant(task, LIBERO_PRO_DIMENSIONS[self.dimension])
         return PerturbedEnv(make_env(task, image_size=self.image_size), self.dimension, self.strength, self.seed)

@@ -27,12 +27,14 @@ __all__ = [
     "FAMILIES",
     "LIBERO_FIXED_STATES",
     "LIBERO_HORIZONS",
+    "LIBERO_PRO_DIMENSIONS",
     "LIBERO_PRO_SUITES",
     "TaskSpec",
     "TASKS",
     "UnknownTaskError",
     "get_task",
     "libero_task_name",
+    "liberopro_variant",
     "task_names",
 ]
 
@@ -62,6 +64,9 @@ LIBERO_PRO_SUITES = {
     for suite in ("libero_spatial", "libero_object", "libero_goal", "libero_10")
     for perturbation in ("swap", "lan", "task")
 }
+#: The robustness dimensions that evaluate a LIBERO task's variant (pave_core/sim/perturbations.py), here
+#: so the config can check them without importing the simulator: ``{dimension: perturbation}``.
+LIBERO_PRO_DIMENSIONS = {f"liberopro_{perturbation}": perturbation for perturbation in ("swap", "lan", "task")}
 
 
 class UnknownTaskError(ValueError):
@@ -177,3 +182,21 @@ def get_task(name: str) -> TaskSpec:
         raise UnknownTaskError(
             f"unknown task {name!r}; valid tasks: {_valid_names()}"
         ) from None
+
+
+def liberopro_variant(task: str, perturbation: str) -> str:
+    """Registry name of LIBERO-PRO's ``perturbation`` variant of ``task`` (``libero_object.0``, ``"swap"``
+    -> ``libero_object_swap.0``): what a ``liberopro_*`` robustness dimension evaluates in its place.
+
+    Raises:
+        UnknownTaskError: ``task`` is not registered.
+        ValueError: ``task`` has no such variant (not a task of LIBERO-PRO's four suites, or a variant
+            left out for its malformed bddl file).
+    """
+    spec = get_task(task)
+    name = libero_task_name(f"{spec.suite}_{perturbation}", spec.index) if spec.family == "libero" else None
+    if name not in TASKS or TASKS[name].original != task:
+        suites = sorted({s for s, _ in LIBERO_PRO_SUITES.values()})
+        raise ValueError(f"task {task!r} has no LIBERO-PRO {perturbation!r} variant (LIBERO-PRO perturbs the "
+                         f"tasks of {', '.join(suites)}; the registered variants: {_valid_names()})")
+    return name

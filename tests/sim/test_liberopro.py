@@ -1,6 +1,7 @@
 """LIBERO-PRO's variant tasks (libero_object_swap.0 ...): the registry against rpent-liberopro's files,
 and one swap and one task variant built, reset to their own fixed init states, stepped and compared
-with their original, libero_object.0 (three env builds, about 15 s)."""
+with their original, libero_object.0, and the robustness suite's liberopro_lan dimension (four env builds,
+about 20 s)."""
 
 import numpy as np
 import pytest
@@ -116,3 +117,18 @@ def test_task_variant_picks_another_object_in_the_same_scene(envs):
     # the goal follows: the cream cheese in the basket solves the variant, the alphabet soup its original
     assert _solved_by_dropping(task, "cream_cheese_1") and not _solved_by_dropping(task, "alphabet_soup_1")
     assert _solved_by_dropping(original, "alphabet_soup_1") and not _solved_by_dropping(original, "cream_cheese_1")
+
+
+def test_a_liberopro_dimension_evaluates_the_variant_in_its_originals_place():
+    from pave_core.sim.perturbations import PerturbedEnvSpec
+
+    env = PerturbedEnvSpec("liberopro_lan", image_size=64).build("libero_object.0")
+    try:
+        assert env.task == "libero_object_lan.0"
+        env.reset(HELDOUT + 1)
+        assert env.instruction == "grab alphabet soup and put it into basket"
+        np.testing.assert_array_equal(env.initial_state, fixed_init_states("libero_object_lan", 0)[1])
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="task 'Lift' has no LIBERO-PRO 'swap' variant"):
+        PerturbedEnvSpec("liberopro_swap").build("Lift")
