@@ -225,9 +225,12 @@ def liberopro_file(variant: str, stem: str, kind: str) -> Path:
         ValueError: ``variant`` is not a registered LIBERO-PRO suite or ``kind`` is neither.
         FileNotFoundError: the package lacks the file (the path named).
     """
+    layout = {"bddl": ("bddl_files", ".bddl"), "init": ("init_files", ".pruned_init")}
     if variant not in LIBERO_PRO_SUITES:
         raise ValueError(f"unknown LIBERO-PRO suite {variant!r} (known: {', '.join(LIBERO_PRO_SUITES)})")
-    folder, suffix = {"bddl": ("bddl_files", ".bddl"), "init": ("init_files", ".pruned_init")}[kind]
+    if kind not in layout:
+        raise ValueError(f"unknown LIBERO-PRO file kind {kind!r} (known: {', '.join(layout)})")
+    folder, suffix = layout[kind]
     path = _package_dir("liberopro") / "liberopro" / folder / variant / f"{stem}{suffix}"
     if not path.is_file():
         raise FileNotFoundError(f"LIBERO-PRO {kind} file missing: {path} (rpent-liberopro, the 'libero' extra)")

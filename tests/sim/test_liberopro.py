@@ -80,6 +80,10 @@ def test_malformed_variants_are_not_registered():
         get_task("libero_spatial_task.3")
     with pytest.raises(ValueError, match="unknown LIBERO-PRO suite 'libero_90_swap'"):
         liberopro_file("libero_90_swap", "x", "bddl")
+    with pytest.raises(ValueError, match="unknown LIBERO-PRO file kind 'demo'"):
+        liberopro_file("libero_object_swap", "x", "demo")
+    with pytest.raises(FileNotFoundError, match="libero_object_swap/x.bddl"):
+        liberopro_file("libero_object_swap", "x", "bddl")
 
 
 # ---------------------------------------------------------------------- envs
