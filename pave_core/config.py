@@ -15,7 +15,8 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from pave_core.artifacts import sha256_json
-from pave_core.sim.tasks import LIBERO_FIXED_STATES, LIBERO_PRO_DIMENSIONS, get_task, liberopro_variant
+from pave_core.sim.tasks import (LIBERO_FIXED_STATES, LIBERO_PRO_DIMENSIONS, SCRIPTED_LIBERO_SUITES, get_task,
+                                  liberopro_variant)
 
 
 class ConfigError(ValueError):
@@ -29,7 +30,7 @@ class _Section(BaseModel):
 class SimParams(_Section):
     tasks: list[str] = Field(
         default=["Lift", "Stack", "PickPlaceCan"], min_length=1,
-        description="robosuite Panda tasks the whole loop runs on.",
+        description="Tasks the whole loop runs on (pave_core/sim/tasks.py: robosuite's, LIBERO's).",
     )
     image_size: int = Field(
         default=64, ge=16, le=512,
@@ -49,6 +50,10 @@ class SimParams(_Section):
             if original is not None:  # no expert, no demos: it is evaluated in its original's place
                 raise ValueError(f"{name!r} is LIBERO-PRO's variant of {original!r}, an evaluation condition: "
                                  f"list {original!r} and add robustness.dimensions liberopro_*")
+            suite = get_task(name).suite
+            if suite is not None and suite not in SCRIPTED_LIBERO_SUITES:  # collect_demo would stop at it
+                raise ValueError(f"{name!r} has no scripted expert, so no demonstrations: LIBERO's experts cover "
+                                 f"{', '.join(SCRIPTED_LIBERO_SUITES)} (pave_core/sim/libero_experts.py)")
         if len(set(tasks)) != len(tasks):
             raise ValueError(f"tasks listed twice: {tasks}")
         return tasks
@@ -401,6 +406,20 @@ class Params(_Section):
             raise ValueError(f"LIBERO tasks {libero} have {LIBERO_FIXED_STATES} fixed held-out init states, but "
                              f"evaluate/robustness ask for {wanted} per task; set evaluate.episodes_per_task "
                              f"and robustness.episodes_per_task <= {LIBERO_FIXED_STATES}")
+        return self
+
+    @model_validator(mode="after")
+    def _robustness_dimensions_apply(self) -> "Params":
+        # Checked before any stage runs: the robustness stage comes after hours of collection and training.
+        for dimension in self.robustness.dimensions:
+            for task in self.sim.tasks:
+                spec = get_task(task)
+                if dimension == "language" and not spec.paraphrases:
+                    raise ValueError(f"robustness.dimensions: language cannot perturb {task}: it has no paraphrases "
+                                     "(TaskSpec.paraphrases; LIBERO-PRO's liberopro_lan paraphrases LIBERO's tasks)")
+                if dimension == "robot_init" and spec.family == "libero":
+                    raise ValueError(f"robustness.dimensions: robot_init cannot perturb {task}: a LIBERO task's "
+                                     "fixed init state sets every joint, overwriting the offset")
         return self
 
     @model_validator(mode="after")

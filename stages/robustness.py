@@ -10,8 +10,8 @@ from pathlib import Path
 from pave_core.artifacts import open_artifact, write_bytes_atomic
 from pave_core.episodes.manifest import read_manifest
 from pave_core.evaluation import success_metrics
-from pave_core.sim.perturbations import PerturbedEnvSpec, unsupported_reason
-from stages.common import DATA_ROOT, StageError, artifact_dir, stage_params
+from pave_core.sim.perturbations import PerturbedEnvSpec
+from stages.common import DATA_ROOT, artifact_dir, stage_params
 from stages.evaluate import evaluation_jobs, evaluation_rollouts
 
 READS = ("sim", "evaluate", "runtime", "cluster", "robustness")
@@ -21,10 +21,6 @@ ROBUSTNESS_FILE = "robustness.json"
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     suite = params.robustness
-    for dimension in suite.dimensions:
-        for task in params.sim.tasks:
-            if reason := unsupported_reason(dimension, task):
-                raise StageError(f"robustness.dimensions: {dimension} cannot perturb {task}: {reason}")
     root = artifact_dir("robustness", round, data_root)
     root.mkdir(parents=True, exist_ok=True)  # dvc tracks the folder even when the suite is empty
     actor = open_artifact(artifact_dir("actor", round, data_root), kind="actor")

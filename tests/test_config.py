@@ -86,10 +86,10 @@ def test_evaluation_split_is_dev_or_heldout():
 
 
 def test_libero_tasks_and_their_fifty_held_out_states():
-    libero = {"sim": {"tasks": ["libero_object.0", "libero_10.3"], "horizon": {"libero_object.0": 300}},
-              "actor": {"curriculum_tasks": [], "curriculum_steps": 0}}
+    libero = {"sim": {"tasks": ["libero_object.0", "libero_object.3"], "horizon": {"libero_object.0": 300}},
+              "actor": {"curriculum_tasks": [], "curriculum_steps": 0}, "robustness": {"dimensions": ["camera"]}}
     params = parse_params(libero)
-    assert params.sim.task_horizon("libero_object.0") == 300 and params.sim.task_horizon("libero_10.3") == 520
+    assert params.sim.task_horizon("libero_object.0") == 300 and params.sim.task_horizon("libero_object.3") == 280
     message = _error({**libero, "evaluate": {"episodes_per_task": 51}})
     assert "50 fixed held-out init states" in message and "evaluate.episodes_per_task" in message
     assert parse_params({**libero, "evaluate": {"episodes_per_task": 51, "split": "dev"}}).evaluate.split == "dev"
@@ -104,13 +104,13 @@ def test_liberopro_dimensions_need_each_tasks_variant():
     from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS
 
     assert set(get_args(PerturbationDimension)) == set(DIMENSIONS) | set(LIBERO_PRO_DIMENSIONS)
-    libero = {"sim": {"tasks": ["libero_object.0", "libero_spatial.3"]},
+    libero = {"sim": {"tasks": ["libero_object.0", "libero_object.3"]},
               "actor": {"curriculum_tasks": [], "curriculum_steps": 0}}
-    dims = ["camera", "liberopro_swap", "liberopro_lan"]
+    dims = ["camera", "liberopro_swap", "liberopro_lan", "liberopro_task"]
     assert parse_params({**libero, "robustness": {"dimensions": dims}}).robustness.dimensions == dims
-    # libero_spatial_task.3's upstream bddl file is malformed (not registered); Lift has no variant
-    message = _error({**libero, "robustness": {"dimensions": ["liberopro_task"]}})
-    assert "no LIBERO-PRO variant of libero_spatial.3 (liberopro_task)" in message and "libero_object.0" not in message
+    # Lift has no variant (nor do libero_spatial_task.3, .7 and libero_10_task.2, whose upstream bddl is malformed)
+    message = _error({**libero, "sim": {"tasks": ["Lift", "libero_object.0"]}, "robustness": {"dimensions": ["liberopro_task"]}})
+    assert "no LIBERO-PRO variant of Lift (liberopro_task)" in message and "libero_object.0" not in message
     assert "Lift (liberopro_swap)" in _error({"robustness": {"dimensions": ["liberopro_swap"]}})
     message = _error({**libero, "sim": {"tasks": ["libero_object_swap.0"]}})
     assert "'libero_object_swap.0' is LIBERO-PRO's variant of 'libero_object.0', an evaluation condition" in message

@@ -36,5 +36,5 @@ conditions:
   episodes_per_task: 5
 
 robustness:
-  # the seven dimensions are written for the robosuite scenes (docs/libero.md)
+  # for the profile's cost; language and robot_init do not apply to LIBERO tasks (docs/libero.md)
   dimensions: []

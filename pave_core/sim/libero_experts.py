@@ -37,7 +37,7 @@ from pave_core.sim.experts import (
     _hold,
     _store_eef,
 )
-from pave_core.sim.tasks import TaskSpec
+from pave_core.sim.tasks import SCRIPTED_LIBERO_SUITES, TaskSpec
 
 __all__ = ["GRASPS", "Grasp", "libero_object_expert", "libero_object_name", "make_libero_expert"]
 
@@ -219,7 +219,7 @@ def make_libero_expert(spec: TaskSpec) -> WaypointExpert:
     Raises:
         NotImplementedError: a task outside libero_object (no expert yet).
     """
-    if spec.suite != "libero_object":
+    if spec.suite not in SCRIPTED_LIBERO_SUITES:
         raise NotImplementedError(
             f"no scripted expert for task {spec.name!r}: LIBERO experts cover libero_object only"
         )

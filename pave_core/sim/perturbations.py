@@ -33,17 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pave_core.sim.env import Observation, SimEnv, StepResult, make_env, object_body_ids
-from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS, liberopro_variant
+from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS, get_task, liberopro_variant
 
-# Paraphrases keep the task's meaning; a word-level tokenizer sees the new words as [UNK], a
-# pretrained Qwen tokenizer reads them.
-PARAPHRASES = {
-    "Lift": ("pick up the red cube", "raise the red block off the table", "grab the red cube and lift it"),
-    "Stack": ("put the red cube on the green cube", "place the red block on top of the green block",
-              "pick up the red cube and set it on the green one"),
-    "PickPlaceCan": ("put the can in its bin", "move the coke can into the matching bin",
-                     "pick up the can and drop it in the right bin"),
-}
 # Scene materials of robosuite's tabletop arenas (those present in a model are tinted).
 SCENE_MATERIALS = ("floorplane", "walls_mat", "table_ceramic", "table_mat", "light-wood", "dark-wood")
 
@@ -121,7 +112,10 @@ class LanguageInstruction(Perturbation):
     """One of three paraphrases of the instruction (strength 0: the original)."""
 
     def instruction(self, task: str, instruction: str, rng: np.random.Generator) -> str:
-        choice = PARAPHRASES[task][rng.integers(len(PARAPHRASES[task]))]
+        # The paraphrases keep the task's meaning; a word-level tokenizer sees their new words as
+        # [UNK], a pretrained Qwen tokenizer reads them.
+        paraphrases = get_task(task).paraphrases
+        choice = paraphrases[rng.integers(len(paraphrases))]
         return choice if self.strength > 0 else instruction
 
 
@@ -207,15 +201,6 @@ DIMENSIONS: dict[str, type[Perturbation]] = {
     "lighting": Lighting, "background": BackgroundTexture, "sensor_noise": SensorNoise,
     "object_layout": ObjectLayout,
 }
-
-
-def unsupported_reason(dimension: str, task: str) -> str | None:
-    """Why ``dimension`` cannot perturb ``task`` (None: it can). The paraphrases are written for the
-    robosuite tasks: a LIBERO task has none, and the suite would otherwise stop at its first
-    episode. (The tint finds LIBERO's floor and wall materials, ``floorplane`` and ``walls_mat``.)"""
-    if dimension == "language" and task not in PARAPHRASES:
-        return "no paraphrases of its instruction (PARAPHRASES)"
-    return None
 
 
 def episode_rng(seed: int, dimension: str, task: str, init_state_id: int) -> np.random.Generator:

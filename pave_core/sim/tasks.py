@@ -90,6 +90,9 @@ class TaskSpec:
         index: the task's index in its LIBERO suite (task order 0); None for robosuite tasks.
         original: for a LIBERO-PRO variant, the registry name of the task it perturbs (same index in
             the unperturbed suite); None otherwise.
+        paraphrases: rewordings of the instruction that keep its meaning, for the robustness
+            suite's ``language`` dimension; () where none are written (LIBERO's tasks: LIBERO-PRO's
+            ``lan`` variants paraphrase those).
 
     For a LIBERO task ``env_name`` is LIBERO's task name (its bddl file's stem; a LIBERO-PRO variant's
     file has its original's stem).
@@ -103,6 +106,11 @@ class TaskSpec:
     suite: str | None = None
     index: int | None = None
     original: str | None = None
+    paraphrases: tuple[str, ...] = ()
+
+
+#: LIBERO suites with a scripted expert (pave_core/sim/libero_experts.py), so with demonstrations.
+SCRIPTED_LIBERO_SUITES = ("libero_object",)
 
 
 def libero_task_name(suite: str, index: int) -> str:
@@ -116,8 +124,11 @@ TASKS: dict[str, TaskSpec] = {
         # Scripted-expert episode lengths (pave_core.sim.experts, init states 0-49, all
         # successful): Lift mean 35 (max 39), Stack 73 (max 84), PickPlaceCan 161 (max 213)
         # steps; horizons are ~2.5x the mean. Measured by benchmarks/bench_collect.py.
-        TaskSpec("Lift", "Lift", "lift the red cube", horizon=90),
-        TaskSpec("Stack", "Stack", "stack the red cube on top of the green cube", horizon=180),
+        TaskSpec("Lift", "Lift", "lift the red cube", horizon=90, paraphrases=(
+            "pick up the red cube", "raise the red block off the table", "grab the red cube and lift it")),
+        TaskSpec("Stack", "Stack", "stack the red cube on top of the green cube", horizon=180, paraphrases=(
+            "put the red cube on the green cube", "place the red block on top of the green block",
+            "pick up the red cube and set it on the green one")),
         TaskSpec(
             "PickPlaceCan",
             "PickPlaceCan",
@@ -125,6 +136,8 @@ TASKS: dict[str, TaskSpec] = {
             # its +x (front, toward the camera) +y (right) quarter.
             "pick up the can and put it in the front right compartment of the right bin",
             horizon=400,
+            paraphrases=("put the can in its bin", "move the coke can into the matching bin",
+                         "pick up the can and drop it in the right bin"),
         ),
     )
 }

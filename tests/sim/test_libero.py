@@ -206,21 +206,29 @@ def test_objects_of_interest_with_a_region():
         assert o.agentview.shape == (64, 64, 3) and not o.agentview.any()  # render=False: blank images
 
 
-def test_a_robustness_dimension_without_a_libero_version_is_refused_before_anything_is_written(tmp_path):
+@pytest.mark.parametrize("dimension, why", [("language", "it has no paraphrases"),
+                                             ("robot_init", "a LIBERO task's fixed init state sets every joint")])
+def test_a_robustness_dimension_that_cannot_perturb_a_libero_task_is_refused_by_the_config(dimension, why):
+    """Before any stage runs: the robustness stage comes after hours of collection and training."""
     import yaml
 
-    import stages.robustness
-    from pave_core.config import compose_params_yaml
-    from pave_core.sim.perturbations import DIMENSIONS, unsupported_reason
-    from stages.common import StageError
+    from pave_core.config import ConfigError, compose_params_yaml, parse_params
 
-    assert [d for d in DIMENSIONS if unsupported_reason(d, TASK)] == ["language"]
-    assert not any(unsupported_reason(d, "Lift") for d in DIMENSIONS)
-    params = yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=libero", "robustness.dimensions=[camera,language]"]))
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
-    with pytest.raises(StageError, match="^robustness.dimensions: language cannot perturb libero_object.0: no paraph"):
-        stages.robustness.run(0, tmp_path / "params.yaml", tmp_path / "data")
-    assert not (tmp_path / "data").exists()  # refused before anything is written
+    params = yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=libero", f"robustness.dimensions=[camera,{dimension}]"]))
+    with pytest.raises(ConfigError, match=f"robustness.dimensions: {dimension} cannot perturb libero_object.0: {why}"):
+        parse_params(params)
+    parse_params({**params, "robustness": {**params["robustness"], "dimensions": ["camera", "lighting", "background",
+                                                                                   "sensor_noise", "object_layout"]}})
+
+
+def test_a_libero_task_without_a_scripted_expert_is_refused_by_the_config():
+    import yaml
+
+    from pave_core.config import ConfigError, compose_params_yaml, parse_params
+
+    params = yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=libero"]))
+    with pytest.raises(ConfigError, match="'libero_goal.0' has no scripted expert, so no demonstrations"):
+        parse_params({**params, "sim": {**params["sim"], "tasks": ["libero_object.0", "libero_goal.0"]}})
 
 
 def test_the_background_tint_reaches_libero_floor_and_walls():
