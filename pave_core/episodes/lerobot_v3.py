@@ -52,6 +52,9 @@ DATA_PATH = f"data/{CHUNK_FILE}.parquet"
 VIDEO_PATH = "videos/{video_key}/" + CHUNK_FILE + ".mp4"
 EXPORT_KIND = "lerobot-v3"
 SOURCE_KIND = "lerobot_v3"  # an import's record of its source in ARTIFACT.json
+# Each exported episode's split, a column of meta/episodes: it travels with the episode table when
+# the dataset is copied or rewritten without our ARTIFACT.json, and the import refuses non-demo rows.
+SPLIT_COLUMN = "pave/split"
 # LeRobot's own default: a data timestamp must be this close to a decoded video frame's.
 TIMESTAMP_TOLERANCE_S = 1e-4
 # Imported demonstrations take ids from the middle of the demo block, clear of the ids collect
@@ -322,7 +325,8 @@ class _DatasetWriter:
         self._data.write_table(_episode_frames(episode, index, self.frames, self.tasks.index(episode.meta.instruction),
                                                self.vcodec is not None))
         row = {"episode_index": index, "tasks": [episode.meta.instruction], "length": length, "data/chunk_index": 0,
-               "data/file_index": 0, "dataset_from_index": self.frames, "dataset_to_index": self.frames + length}
+               "data/file_index": 0, "dataset_from_index": self.frames, "dataset_to_index": self.frames + length,
+               SPLIT_COLUMN: episode.meta.split}
         for view, key in EXPORT_IMAGE_KEYS.items():
             self._image_stats[key].add(episode.images[view])
             if self.vcodec is not None:
@@ -489,11 +493,17 @@ class _Source:
     def is_video(self, key: str) -> bool:
         return self.info["features"][key]["dtype"] == "video"
 
+    def _schema_names(self, name: str) -> set[str]:
+        try:
+            return set(pq.read_schema(self.path(name)).names)
+        except (pa.ArrowException, OSError) as err:
+            raise self.fail(name, f"unreadable Parquet ({type(err).__name__}: {err})") from None
+
     def _columns(self, name: str, columns: list[str]) -> pa.Table:
         """Those columns of one Parquet file of the dataset; a missing one is refused by name."""
         path = self.path(name)
+        present = self._schema_names(name)
         try:
-            present = set(pq.read_schema(path).names)
             missing = [c for c in columns if c not in present]
             if missing:
                 raise self.fail(name, f"no column {missing[0]!r}")
@@ -526,7 +536,8 @@ class _Source:
         columns = ["episode_index", "length", "dataset_from_index", "dataset_to_index", "data/chunk_index",
                    "data/file_index"] + [f"videos/{k}/{c}" for k in video_keys
                                          for c in ("chunk_index", "file_index", "from_timestamp")]
-        rows = [(name, row) for name in names for row in self._columns(name, columns).to_pylist()]
+        rows = [(name, row) for name in names for row in self._columns(name, columns + [
+            c for c in (SPLIT_COLUMN,) if c in self._schema_names(name)]).to_pylist()]
         rows.sort(key=lambda item: item[1]["episode_index"])
         if len(rows) != self.info["total_episodes"]:
             raise self.fail(INFO_FILE, f"total_episodes is {self.info['total_episodes']} but {EPISODES_DIR} "
@@ -542,6 +553,9 @@ class _Source:
             if row["length"] < 1 or row["dataset_to_index"] - row["dataset_from_index"] != row["length"]:
                 raise self.fail(name, f"episode {expected}: length {row['length']} but dataset_to_index - "
                                       f"dataset_from_index is {row['dataset_to_index'] - row['dataset_from_index']}")
+            if row.get(SPLIT_COLUMN, "demo") != "demo":
+                raise self.fail(name, f"episode {expected}: {SPLIT_COLUMN} is {row[SPLIT_COLUMN]!r}; imports become "
+                                      "demonstrations, so only demo episodes may come back")
             frames = row["dataset_to_index"]
             location = {"chunk_index": row["data/chunk_index"], "file_index": row["data/file_index"]}
             episodes.append(_SourceEpisode(

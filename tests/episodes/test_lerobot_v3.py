@@ -375,6 +375,16 @@ def test_the_cli_refuses_in_one_line_and_never_overwrites(tmp_path):
 
 def test_held_out_episodes_never_come_back_as_demonstrations(tmp_path):
     dataset = export_collection(_collection(tmp_path / "eval", split="heldout"), tmp_path / "v3")
-    with pytest.raises(LeRobotFormatError, match="split 'heldout'"):
+    with pytest.raises(LeRobotFormatError, match="'heldout'; imports become demonstrations"):
+        import_dataset(dataset, tmp_path / "demo", PRESETS["pave"])
+    assert not (tmp_path / "demo").exists()
+
+
+def test_held_out_episodes_stay_refused_once_the_dataset_loses_our_artifact_record(tmp_path):
+    """Copied or rewritten by other tools, a dataset keeps its meta/episodes table, and each row's split."""
+    dataset = export_collection(_collection(tmp_path / "eval", split="heldout"), tmp_path / "v3")
+    (dataset / "ARTIFACT.json").unlink()
+    with pytest.raises(LeRobotFormatError, match=f"{dataset}/meta/episodes/chunk-000/file-000.parquet: episode 0: "
+                                                 "pave/split is 'heldout'"):
         import_dataset(dataset, tmp_path / "demo", PRESETS["pave"])
     assert not (tmp_path / "demo").exists()
