@@ -18,12 +18,13 @@ import polars as pl
 
 from pave_core.artifacts import Artifact, ArtifactWriter, open_artifact, sha256_json, write_bytes_atomic
 from pave_core.collect import EnvSpec, EpisodeJob, collect_to_artifact
-from pave_core.config import EvaluateParams, Params, config_hash
+from pave_core.config import EvaluateParams, Params, config_hash, parse_params
 from pave_core.episodes.manifest import read_manifest
-from pave_core.episodes.splits import SplitIsolationError, init_state_ids, split_of
+from pave_core.episodes.splits import SPLIT_BLOCK, SplitIsolationError, init_state_ids, split_of
 from pave_core.evaluation import success_metrics
 from pave_core.media import write_episode_gif
 from pave_core.policy import PolicySpec
+from pave_core.sim.tasks import LIBERO_FIXED_STATES, get_task
 from stages.collect import rollout_backend, settings_for
 from stages.common import (DATA_ROOT, StageError, artifact_dir, existing_output, runtime_lineage,
                            stage_params, stage_runtime)
@@ -58,6 +59,10 @@ def manifest_jobs(path: Path, round: int, tasks: list[str], split: str) -> list[
         if split_of(row["init_state_id"]) != split:
             raise SplitIsolationError(f"{path}: init_state_id {row['init_state_id']} of {row['task']} is from "
                                       f"split {split_of(row['init_state_id'])!r}; this evaluation reads only {split}")
+        offset = row["init_state_id"] % SPLIT_BLOCK
+        if split == "heldout" and get_task(row["task"]).family == "libero" and offset >= LIBERO_FIXED_STATES:
+            raise StageError(f"{path}: init_state_id {row['init_state_id']} of {row['task']} is held-out state "
+                             f"{offset}, but a LIBERO task has {LIBERO_FIXED_STATES} (offsets 0..{LIBERO_FIXED_STATES - 1})")
         jobs.append(EpisodeJob(row["task"], row["init_state_id"], split, round))
     if not jobs:
         raise StageError(f"{path}: no episodes listed")
@@ -125,7 +130,9 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT, manifest: Pa
     params, chash = stage_params(params_file, READS)
     suffix = ""
     if split is not None and split != params.evaluate.split:
-        params = params.model_copy(update={"evaluate": params.evaluate.model_copy(update={"split": split})})
+        # validated again: the config's checks depend on the split (LIBERO's 50 fixed held-out states)
+        params = parse_params({**params.model_dump(), "evaluate": {**params.evaluate.model_dump(), "split": split}},
+                              f"{params_file} with --split {split}")
         chash, suffix = config_hash(params, READS), f"-{split}"
     ev = params.evaluate
     jobs = manifest_jobs(manifest, round, params.sim.tasks, ev.split) if manifest is not None else None

@@ -75,3 +75,24 @@ def test_evaluate_split_dev_writes_beside_the_dvc_outputs(tmp_path, monkeypatch)
     assert metrics["split"] == "dev" and metrics["episodes"] == {"Lift": 3}
     assert sorted(outcomes["Lift"]) == [str(s) for s in init_state_ids("dev", 3)]
     assert not (tmp_path / "data/r0/metrics.json").exists() and not (tmp_path / "data/r0/eval").exists()
+
+
+def test_a_libero_task_is_evaluated_on_its_fifty_fixed_states_only_whichever_way_the_states_are_named(tmp_path):
+    """A user's manifest and `--split heldout` go through the same check as evaluate.episodes_per_task."""
+    import yaml
+
+    from pave_core.config import ConfigError, compose_params_yaml
+    from stages import evaluate
+    from stages.common import StageError
+
+    heldout = init_state_ids("heldout", 51)
+    (tmp_path / "mine.csv").write_text(f"task,init_state_id\nlibero_object.0,{heldout[49]}\nlibero_object.0,{heldout[50]}\n")
+    with pytest.raises(StageError, match=f"init_state_id {heldout[50]} of libero_object.0 is held-out state 50, but a "
+                                         "LIBERO task has 50"):
+        evaluate.manifest_jobs(tmp_path / "mine.csv", 1, ["libero_object.0"], "heldout")
+    params = yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=libero", "evaluate.split=dev",
+                                                                "evaluate.episodes_per_task=60"]))
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    with pytest.raises(ConfigError, match="with --split heldout.*50 fixed held-out init states"):
+        evaluate.run(1, tmp_path / "params.yaml", tmp_path / "data", split="heldout")
+    assert not (tmp_path / "data").exists()
