@@ -37,7 +37,7 @@ import sys
 import time
 from pathlib import Path
 
-from results_file import write_results
+from results_file import package_versions, write_results
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "collect.json"
@@ -245,17 +245,6 @@ def bench_eval_frames(actor_dir: Path, tasks, n_episodes: int, image_size: int) 
     return out
 
 
-def _versions() -> dict:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {}
-    for pkg in ("mujoco", "robosuite", "numpy"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:  # pragma: no cover
-            out[pkg] = None
-    return out
-
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -289,7 +278,7 @@ def main(argv=None) -> int:
             "loadavg_at_start": [round(x, 2) for x in os.getloadavg()],
             "MUJOCO_GL": os.environ.get("MUJOCO_GL"),
             "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS"),
-            **_versions(),
+            **package_versions("mujoco", "robosuite", "numpy"),
         },
         "settings": {
             "tasks": tasks,

@@ -23,7 +23,6 @@ Usage:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -35,6 +34,7 @@ sys.path.insert(0, str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
+from results_file import write_results  # noqa: E402
 
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "libero.json"
 
@@ -204,10 +204,7 @@ def main() -> int:
         "process_cpu_s": round(time.process_time() - cpu0, 1),
         "wall_s": round(time.perf_counter() - t0, 1),
     }
-    text = json.dumps(results, indent=2)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text + "\n")
-    print(text)
+    write_results(args.out, results)
     return 0
 
 

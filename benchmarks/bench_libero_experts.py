@@ -23,7 +23,6 @@ Usage:
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import os
 import platform
@@ -36,6 +35,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from benchmarks.bench_collect import _setup_child  # noqa: E402
+from results_file import package_versions, write_results  # noqa: E402
 
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "libero_experts.json"
 DEFAULT_TASKS = tuple(f"libero_object.{i}" for i in range(10))
@@ -97,18 +97,6 @@ def run_task(args: tuple[str, str, int]) -> dict:
         "steps_per_s": round(steps / (wall - build_s), 1) if wall > build_s else None,
     }
 
-
-def _versions() -> dict:
-    """Versions of the packages the figures depend on."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {}
-    for pkg in ("mujoco", "robosuite", "rpent-libero", "bddl", "numpy"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:  # pragma: no cover
-            out[pkg] = None
-    return out
 
 
 def _summary(rows: list[dict]) -> dict:
@@ -172,7 +160,7 @@ def main(argv=None) -> int:
             "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
             "loadavg_at_start": load_start,
             "loadavg_at_end": [round(x, 2) for x in os.getloadavg()],
-            **_versions(),
+            **package_versions("mujoco", "robosuite", "rpent-libero", "bddl", "numpy"),
         },
         "settings": {"tasks": tasks, "episodes": args.episodes, "splits": args.splits,
                      "workers": args.workers, "cameras": False},
@@ -183,9 +171,7 @@ def main(argv=None) -> int:
     for split, s in result["summary"].items():
         print(f"[{split}] {s['successes']}/{s['episodes']} overall, worst task "
               f"{s['min_task_success_rate']:.2f}, all >= 90%: {s['all_tasks_at_least_90pct']}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {args.out} ({result['total_wall_s']} s)")
+    write_results(args.out, result)
     return 0
 
 

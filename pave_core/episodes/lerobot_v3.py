@@ -727,7 +727,7 @@ def import_dataset(src: Path | str, out: Path | str, keys: KeyMap = PRESETS["lib
     """Import the LeRobotDataset v3 folder ``src`` as a collection artifact ``out`` (never overwritten)
     of ``demo`` episodes with fresh init-state ids from ``id_offset`` into the demo block. ``task``
     names every episode's task; by default our export's names, else the source task string's slug."""
-    # here, not at the top: stages/common imports this module (its error) for every command
+    # here, not at the top: stages/cli imports this module (its defaults) for every command
     from pave_core.collect import EPISODES_DIR as OUR_EPISODES
     from pave_core.collect import EpisodeJob
 

@@ -66,7 +66,6 @@ from pave_core.sim.tasks import LIBERO_FIXED_STATES, LIBERO_PRO_SUITES, TaskSpec
 
 __all__ = [
     "LIBERO_SUITES",
-    "N_FIXED_STATES",
     "SETTLE_STEPS",
     "LiberoEnv",
     "bddl_language",
@@ -85,8 +84,6 @@ LIBERO_SUITES = ("libero_spatial", "libero_object", "libero_goal", "libero_10", 
 SETTLE_STEPS = 10
 #: LIBERO's no-op: zero pose delta, gripper open.
 SETTLE_ACTION = np.array([0.0] * 6 + [-1.0])
-#: Fixed init states per task (LIBERO's evaluation protocol: 50 trials per task).
-N_FIXED_STATES = LIBERO_FIXED_STATES
 
 _HELDOUT_BASE = SPLITS.index("heldout") * SPLIT_BLOCK
 #: The assets tree's folders (spread over the five assets packages).
@@ -281,11 +278,11 @@ def fixed_state_index(init_state_id: int) -> int | None:
     if split_of(int(init_state_id)) != "heldout":
         return None
     k = int(init_state_id) - _HELDOUT_BASE
-    if k >= N_FIXED_STATES:
+    if k >= LIBERO_FIXED_STATES:
         raise ValueError(
             f"heldout init_state_id {init_state_id} is offset {k} into the heldout block, but a LIBERO "
-            f"task has {N_FIXED_STATES} fixed init states (offsets 0..{N_FIXED_STATES - 1}); evaluate at "
-            f"most {N_FIXED_STATES} held-out episodes per LIBERO task"
+            f"task has {LIBERO_FIXED_STATES} fixed init states (offsets 0..{LIBERO_FIXED_STATES - 1}); evaluate at "
+            f"most {LIBERO_FIXED_STATES} held-out episodes per LIBERO task"
         )
     return k
 
