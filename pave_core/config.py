@@ -409,6 +409,16 @@ class Params(_Section):
         return self
 
     @model_validator(mode="after")
+    def _corrections_need_a_shaped_reward(self) -> "Params":
+        # A stall is progress (the shaped reward) not rising; LIBERO's progress is its 0/1 success, so
+        # every LIBERO rollout would "stall" and be handed to the expert after correct_after steps.
+        libero = [t for t in self.sim.tasks if get_task(t).family == "libero"]
+        if self.collect_rollouts.correct_after and libero:
+            raise ValueError(f"collect_rollouts.correct_after: LIBERO tasks {libero} have no shaped reward to "
+                             "tell a stall from progress; set it to 0")
+        return self
+
+    @model_validator(mode="after")
     def _robustness_dimensions_apply(self) -> "Params":
         # Checked before any stage runs: the robustness stage comes after hours of collection and training.
         for dimension in self.robustness.dimensions:

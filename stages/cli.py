@@ -174,7 +174,8 @@ def import_lerobot(
     state_layout: str = typer.Option(None, help="pave9 (ours) or libero8 (eef pos, axis-angle, gripper qpos 2)"),
     mirror: bool = typer.Option(None, "--mirror/--no-mirror",
                                 help="mirror the images left-right (libero: yes, openpi's are ours mirrored)"),
-    task: str = typer.Option(None, help="task name of every episode (default: the source task string's slug)"),
+    task: str = typer.Option(None, help="task name of every episode (default: the registered task with the "
+                                        "source task string, else its slug)"),
     id_offset: int = typer.Option(DEFAULT_ID_OFFSET, min=0, help="first fresh demo id, counted into the demo block"),
 ) -> None:
     """Import a LeRobotDataset v3 (e.g. LIBERO's demos) as demo episodes + manifest (docs/lerobot.md)."""

@@ -114,3 +114,11 @@ def test_liberopro_dimensions_need_each_tasks_variant():
     assert "Lift (liberopro_swap)" in _error({"robustness": {"dimensions": ["liberopro_swap"]}})
     message = _error({**libero, "sim": {"tasks": ["libero_object_swap.0"]}})
     assert "'libero_object_swap.0' is LIBERO-PRO's variant of 'libero_object.0', an evaluation condition" in message
+
+
+def test_simulated_corrections_need_a_shaped_reward():
+    libero = {"sim": {"tasks": ["libero_object.0"]}, "actor": {"curriculum_tasks": [], "curriculum_steps": 0},
+              "robustness": {"dimensions": []}}
+    assert parse_params(libero).collect_rollouts.correct_after == 0
+    assert "collect_rollouts.correct_after: LIBERO tasks ['libero_object.0'] have no shaped reward" in _error(
+        {**libero, "collect_rollouts": {"correct_after": 40}})

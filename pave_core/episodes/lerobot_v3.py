@@ -136,8 +136,8 @@ _NAMED_BY_INSTRUCTION = {spec.instruction.lower(): name for name, spec in TASKS.
 
 def registered_task(instruction: str) -> str | None:
     """The registered task (pave_core/sim/tasks.py) given ``instruction``, e.g. ``libero_object.0``
-    for "pick up the alphabet soup and place it in the basket", so imported LIBERO demos join the
-    episodes our env collects for that task; None for an instruction of no registered task."""
+    for "pick up the alphabet soup and place it in the basket", so imported LIBERO demos carry the
+    task name our env's episodes of that task have; None for an instruction of no registered task."""
     return _NAMED_BY_INSTRUCTION.get(" ".join(instruction.lower().split()))
 
 
@@ -726,7 +726,12 @@ def import_dataset(src: Path | str, out: Path | str, keys: KeyMap = PRESETS["lib
                    id_offset: int = DEFAULT_ID_OFFSET) -> Path:
     """Import the LeRobotDataset v3 folder ``src`` as a collection artifact ``out`` (never overwritten)
     of ``demo`` episodes with fresh init-state ids from ``id_offset`` into the demo block. ``task``
-    names every episode's task; by default our export's names, else the source task string's slug."""
+    names every episode's task (a registered name, or one made of lower-case letters, digits and
+    ``_``: it is part of episode file names); by default our export's names, else the registered
+    task with the source's task string, else that string's slug."""
+    if task is not None and task not in TASKS and task_slug(task) != task:
+        raise LeRobotFormatError(f"--task {task!r}: not a registered task, nor a name of lower-case letters, digits "
+                                 f"and '_' (it is part of episode file names; e.g. {task_slug(task)!r})")
     # here, not at the top: stages/cli imports this module (its defaults) for every command
     from pave_core.collect import EPISODES_DIR as OUR_EPISODES
     from pave_core.collect import EpisodeJob

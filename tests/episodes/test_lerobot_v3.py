@@ -388,3 +388,13 @@ def test_held_out_episodes_stay_refused_once_the_dataset_loses_our_artifact_reco
                                                  "pave/split is 'heldout'"):
         import_dataset(dataset, tmp_path / "demo", PRESETS["pave"])
     assert not (tmp_path / "demo").exists()
+
+
+def test_a_task_name_that_cannot_name_an_episode_file_is_refused(tmp_path):
+    _libero_dataset(tmp_path / "libero")
+    with pytest.raises(LeRobotFormatError, match="^--task 'pick/place': not a registered task"):
+        import_dataset(tmp_path / "libero", tmp_path / "demo", task="pick/place")
+    assert not (tmp_path / "demo").exists()
+    manifest = read_manifest(open_artifact(import_dataset(tmp_path / "libero", tmp_path / "demo",
+                                                          task="libero_object.2"), "collection"), "demo")
+    assert set(manifest["task"]) == {"libero_object.2"}
