@@ -10,7 +10,7 @@ sim:
           libero_object.5, libero_object.6, libero_object.7, libero_object.8, libero_object.9]
 
 collect_demo:
-  # the scripted expert solves every libero_object task (benchmarks/bench_libero_experts.py)
+  # the scripted expert's success per task: benchmarks/bench_libero_experts.py (docs/libero_experts.md)
   episodes_per_task: 5
 
 actor:
