@@ -59,10 +59,11 @@ def _wrapped(a: float) -> float:
     return float((a + np.pi / 2) % np.pi - np.pi / 2)
 
 
-@pytest.mark.parametrize("split", ["demo", "heldout"])
+@pytest.mark.parametrize("split", ["demo", "dev"])
 def test_expert_succeeds_within_step_limit(env, split):
-    # heldout offset 1: a fixed state where the hand, with the fingers along y, lands on the
-    # neighbouring tomato-sauce can and the grasp misses.
+    # offset 1 of demo and of dev: placements where the hand, with the fingers along y, lands on the
+    # neighbouring tomato-sauce can and the grasp misses (the grasp table is chosen on these splits;
+    # LIBERO's fixed states, the held-out split, are only ever reported by the benchmark).
     init_id = init_state_ids(split, 1, offset=1)[0]
     ok, actions, pads = run_episode(env, init_id)
     assert ok, f"{TASK} expert failed on init_state_id={init_id}"
