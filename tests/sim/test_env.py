@@ -8,26 +8,11 @@ import numpy as np
 import pytest
 
 from pave_core.sim.env import Observation, make_env
+from tests.observations import FIELDS, assert_same, rollout
 
 pytestmark = pytest.mark.sim
 
 REPO = Path(__file__).resolve().parents[2]
-FIELDS = ("agentview", "wrist", "eef_pos", "eef_quat", "gripper_qpos", "object_pos")
-
-
-def rollout(env, init_id, n_steps=10, seed=0):
-    obs = [env.reset(init_id)]
-    rng = np.random.default_rng(seed)
-    for _ in range(n_steps):
-        obs.append(env.step(rng.uniform(-1, 1, 7)).observation)
-    return obs
-
-
-def assert_same(a: list[Observation], b: list[Observation]):
-    assert len(a) == len(b)
-    for t, (x, y) in enumerate(zip(a, b)):
-        for f in FIELDS:
-            assert np.array_equal(getattr(x, f), getattr(y, f)), f"{f} differs at step {t}"
 
 
 def digest(obs: list[Observation]) -> str:

@@ -14,13 +14,13 @@ pytest.importorskip("libero", reason="LIBERO not installed (the 'libero' extra)"
 from pave_core.episodes.splits import SPLIT_BLOCK, init_state_ids, split_of  # noqa: E402
 from pave_core.sim.env import make_env, object_body_ids  # noqa: E402
 from pave_core.sim.tasks import LIBERO_HORIZONS, TASKS, get_task  # noqa: E402
+from tests.observations import FIELDS, assert_same, rollout  # noqa: E402
 
 pytestmark = pytest.mark.sim
 
 ROOT = Path(__file__).resolve().parents[2]
 TASK = "libero_object.0"
 SUITES = ("libero_spatial", "libero_object", "libero_goal", "libero_10", "libero_90")
-FIELDS = ("agentview", "wrist", "eef_pos", "eef_quat", "gripper_qpos", "object_pos")
 HELDOUT = init_state_ids("heldout", 1)[0]  # heldout offset 0 -> LIBERO's fixed state 0
 
 
@@ -28,20 +28,6 @@ HELDOUT = init_state_ids("heldout", 1)[0]  # heldout offset 0 -> LIBERO's fixed 
 def env():
     with make_env(TASK, image_size=64) as e:
         yield e
-
-
-def rollout(env, init_id, n_steps=4, seed=0):
-    obs = [env.reset(init_id)]
-    rng = np.random.default_rng(seed)
-    for _ in range(n_steps):
-        obs.append(env.step(rng.uniform(-1, 1, 7)).observation)
-    return obs
-
-
-def assert_same(a, b):
-    for t, (x, y) in enumerate(zip(a, b, strict=True)):
-        for f in FIELDS:
-            assert np.array_equal(getattr(x, f), getattr(y, f)), f"{f} differs at step {t}"
 
 
 # ---------------------------------------------------------------------- registry
@@ -135,11 +121,11 @@ def test_osc_pose_matches_the_robosuite_tasks(env, lift_env):
 
 def test_reset_is_deterministic_for_a_sampled_and_a_heldout_id(env):
     sampled = init_state_ids("dev", 1, offset=3)[0]
-    a = rollout(env, sampled)
-    h = rollout(env, HELDOUT)
-    b = rollout(env, sampled)
+    a = rollout(env, sampled, n_steps=4)
+    h = rollout(env, HELDOUT, n_steps=4)
+    b = rollout(env, sampled, n_steps=4)
     assert_same(a, b)
-    assert_same(h, rollout(env, HELDOUT))
+    assert_same(h, rollout(env, HELDOUT, n_steps=4))
     state = np.random.get_state()[1].copy()
     env.reset(sampled)
     assert np.array_equal(np.random.get_state()[1], state), "the global NumPy RNG must be left as it was"

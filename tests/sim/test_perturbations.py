@@ -6,11 +6,11 @@ import pytest
 
 from pave_core.sim.env import make_env
 from pave_core.sim.perturbations import DIMENSIONS, PerturbedEnvSpec
+from tests.observations import FIELDS
 
 pytestmark = pytest.mark.sim
 
 STATE = 3000007
-FIELDS = ("agentview", "wrist", "eef_pos", "eef_quat", "gripper_qpos", "object_pos")
 PROPRIO = {"eef_pos", "eef_quat", "gripper_qpos"}
 # what each dimension may change in the first observation (instruction included)
 CHANGES = {
