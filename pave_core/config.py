@@ -70,6 +70,11 @@ class SimParams(_Section):
     def task_horizon(self, task: str) -> int:
         return self.horizon.get(task, get_task(task).horizon)
 
+    @property
+    def libero_tasks(self) -> list[str]:
+        """The LIBERO tasks among ``tasks`` (fixed held-out states, 0/1 progress: checks below)."""
+        return [t for t in self.tasks if get_task(t).family == "libero"]
+
 
 def _check_task(name: str) -> None:
     get_task(name)  # its UnknownTaskError is a ValueError, so pydantic reports it under the key
@@ -400,7 +405,7 @@ class Params(_Section):
     @model_validator(mode="after")
     def _libero_heldout_fits(self) -> "Params":
         # A LIBERO task's heldout ids are its suite's 50 fixed init states (pave_core/sim/libero.py).
-        libero = [t for t in self.sim.tasks if get_task(t).family == "libero"]
+        libero = self.sim.libero_tasks
         wanted = max(self.evaluate.episodes_per_task, self.robustness.episodes_per_task)
         if libero and self.evaluate.split == "heldout" and wanted > LIBERO_FIXED_STATES:
             raise ValueError(f"LIBERO tasks {libero} have {LIBERO_FIXED_STATES} fixed held-out init states, but "
@@ -412,7 +417,7 @@ class Params(_Section):
     def _corrections_need_a_shaped_reward(self) -> "Params":
         # A stall is progress (the shaped reward) not rising; LIBERO's progress is its 0/1 success, so
         # every LIBERO rollout would "stall" and be handed to the expert after correct_after steps.
-        libero = [t for t in self.sim.tasks if get_task(t).family == "libero"]
+        libero = self.sim.libero_tasks
         if self.collect_rollouts.correct_after and libero:
             raise ValueError(f"collect_rollouts.correct_after: LIBERO tasks {libero} have no shaped reward to "
                              "tell a stall from progress; set it to 0")
