@@ -1,17 +1,19 @@
 """What `dvc repro` is about to run and how long it will take, from rates measured on a real run.
 
 Every `pave-stage` stage command appends its wall time to data/timings.jsonl. `pave-stage rates`
-turns a finished run's timings and artifacts into per-unit costs (seconds per simulated step, per
-encoded anchor, per optimizer update, plus a fixed start-up cost per stage process) and mean episode
-lengths per task, written to docs/rates.json. `pave-stage plan` (what `make run` prints first) lists
+turns a finished run's timings and artifacts into per-unit costs (seconds per simulated step in one
+process, per encoded anchor, per optimizer update, plus a fixed start-up cost per stage process) and
+mean episode lengths per task, written to docs/rates.json. `pave-stage plan` (what `make run` prints first) lists
 the stages DVC will run, each with its outputs and an estimate: start-up + work x rate, where the
 work comes from params.yaml (episodes x the measured mean length, capped at the task's horizon;
-updates; critics) and the rate from docs/rates.json.
+updates; critics) and the rate from docs/rates.json, divided among the simulator workers the machine
+has cores for.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import time
 from dataclasses import dataclass
@@ -67,11 +69,24 @@ def _round_of(stage: str) -> int:
     return int(stage.split("@")[1]) if "@" in stage else 0
 
 
+def simulator_processes(stage: str, params: Params, cores: int) -> int:
+    """Processes a stage's episodes run in side by side: its `workers`, as far as the cores and its
+    episodes go (collect runs in the stage's own process for one worker or one episode)."""
+    kind, base = _kind(stage), stage.split("@")[0]
+    if kind not in ("demo", "rollout", "evaluation"):
+        return 1
+    section = {"demo": params.collect_demo, "rollout": params.collect_rollouts}.get(kind, params.evaluate)
+    episodes = {"robustness": params.robustness, "robustness_base": params.robustness,
+                "conditions": params.conditions}.get(base, section).episodes_per_task * len(params.sim.tasks)
+    return max(1, min(section.workers, cores, episodes))
+
+
 @dataclass(frozen=True)
 class Rates:
     startup_s: float  # a stage process: interpreter, torch/transformers imports, DVC bookkeeping
-    per_unit_s: dict[str, float]  # kind -> seconds per unit of work
+    per_unit_s: dict[str, float]  # kind -> seconds per unit of work in one process
     lengths: dict[str, dict[str, float]]  # episode kind -> task -> mean steps
+    cores: int  # of the machine the rates were measured on: simulator workers beyond it add nothing
 
     @classmethod
     def load(cls, path: Path = RATES_FILE) -> Rates | None:
@@ -80,7 +95,7 @@ class Rates:
             return None
         try:
             raw = json.loads(path.read_text())
-            return cls(raw["startup_s"], raw["per_unit_s"], raw["lengths"])
+            return cls(raw["startup_s"], raw["per_unit_s"], raw["lengths"], raw["cores"])
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise StageError(f"{path}: not a rates file written by `pave-stage rates` ({err})") from None
 
@@ -118,8 +133,8 @@ def work(stage: str, params: Params, lengths: dict[str, dict[str, float]]) -> fl
 
 
 def estimate(stage: str, params: Params, rates: Rates) -> float:
-    kind = _kind(stage)
-    return rates.startup_s + work(stage, params, rates.lengths) * rates.per_unit_s.get(kind, 0.0)
+    per_unit = rates.per_unit_s.get(_kind(stage), 0.0) / simulator_processes(stage, params, rates.cores)
+    return rates.startup_s + work(stage, params, rates.lengths) * per_unit
 
 
 def _collections(path: Path) -> list[Path]:
@@ -163,8 +178,9 @@ def stage_spans(records: list[dict]) -> dict[str, float]:
     return spans
 
 
-def calibrate(data_root: Path, params: Params) -> dict:
-    """Rates from a finished run's data/timings.jsonl and artifacts."""
+def calibrate(data_root: Path, params: Params, cores: int | None = None) -> dict:
+    """Rates from a finished run's data/timings.jsonl and artifacts, on a machine of ``cores`` (this one's)."""
+    cores = cores or os.cpu_count() or 1
     records = [json.loads(line) for line in (data_root / TIMINGS_FILE).read_text().splitlines()]
     spans = stage_spans(records)
     fixed = [s for stage, s in spans.items() if _kind(stage) == "fixed" and stage != "report"]
@@ -173,7 +189,8 @@ def calibrate(data_root: Path, params: Params) -> dict:
     for stage, seconds in spans.items():
         kind = _kind(stage)
         if kind != "fixed":
-            per_kind.setdefault(kind, []).append((max(seconds - startup, 0.0), measured_work(stage, params, data_root)))
+            one_process = max(seconds - startup, 0.0) * simulator_processes(stage, params, cores)
+            per_kind.setdefault(kind, []).append((one_process, measured_work(stage, params, data_root)))
     per_unit = {kind: sum(s for s, _ in pairs) / max(sum(w for _, w in pairs), 1e-9) for kind, pairs in per_kind.items()}
     lengths: dict[str, dict[str, list[int]]] = {}
     for stage in spans:
@@ -187,7 +204,7 @@ def calibrate(data_root: Path, params: Params) -> dict:
     return {"startup_s": round(startup, 2), "per_unit_s": {k: round(v, 6) for k, v in sorted(per_unit.items())},
             "units": {k: UNITS[k] for k in sorted(per_unit)},
             "lengths": {k: {t: round(s / n, 1) for t, (s, n) in sorted(v.items())} for k, v in sorted(lengths.items())},
-            "stages_timed": len(spans)}
+            "stages_timed": len(spans), "cores": cores}
 
 
 def stages_to_run(repo_dir: Path = Path(".")) -> list[tuple[str, list[str]]]:
@@ -219,7 +236,7 @@ def render_plan(planned: list[tuple[str, list[str]]], params: Params, rates: Rat
     lines.append("")
     if rates:
         lines.append(f"Estimated total: ~{_duration(total)} on a machine like the one {RATES_FILE} was measured on "
-                     "(2 CPU cores); the report ends up in data/report/report.md.")
+                     f"({rates.cores} CPU cores); the report ends up in data/report/report.md.")
     else:
         lines.append(f"No estimates: {RATES_FILE} is missing (`pave-stage rates` writes it after a run).")
     return "\n".join(lines)

@@ -50,13 +50,26 @@ def test_rates_measured_on_a_run_give_its_stage_times_back(tmp_path, monkeypatch
     monkeypatch.setattr(plan, "measured_work", lambda stage, params, root: {"evaluate_base": 25000.0}.get(
         stage, plan.work(stage, params, {})))
     monkeypatch.setattr(plan, "_manifests", lambda stage, root: [])
-    rates = plan.calibrate(tmp_path, params)
+    rates = plan.calibrate(tmp_path, params, cores=2)
     assert rates["startup_s"] == 9.0  # the median of the stages without work
-    assert rates["per_unit_s"] == {"actor": pytest.approx(0.2), "evaluation": pytest.approx(0.02)}
+    # evaluate ran its episodes in 2 workers: 500 s of 2 processes for 25000 steps
+    assert rates["per_unit_s"] == {"actor": pytest.approx(0.2), "evaluation": pytest.approx(0.04)}
     lengths = {"evaluation": {"Lift": 50.0, "Stack": 100.0, "PickPlaceCan": 350.0}}  # 50 episodes each: 25000
-    measured = plan.Rates(rates["startup_s"], rates["per_unit_s"], lengths)
+    measured = plan.Rates(rates["startup_s"], rates["per_unit_s"], lengths, rates["cores"])
     assert plan.estimate("base_actor", params, measured) == pytest.approx(2009.0)
     assert plan.estimate("evaluate_base", params, measured) == pytest.approx(509.0)
+    one_core = plan.Rates(rates["startup_s"], rates["per_unit_s"], lengths, cores=1)
+    assert plan.estimate("evaluate_base", params, one_core) == pytest.approx(1009.0)  # the 2 workers share a core
+
+
+def test_episodes_run_in_as_many_processes_as_workers_cores_and_episodes_allow():
+    params = parse_params({"sim": {"tasks": ["Lift"]}, "evaluate": {"workers": 4},
+                           "conditions": {"episodes_per_task": 1}, "collect_demo": {"workers": 1}})
+    assert plan.simulator_processes("evaluate_base", params, cores=16) == 4
+    assert plan.simulator_processes("evaluate@1", params, cores=2) == 2
+    assert plan.simulator_processes("conditions@1", params, cores=16) == 1  # one episode per condition
+    assert plan.simulator_processes("collect_demo", params, cores=16) == 1
+    assert plan.simulator_processes("base_actor", params, cores=16) == 1
 
 
 def test_a_broken_rates_file_is_one_clear_error(tmp_path):
