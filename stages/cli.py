@@ -130,15 +130,22 @@ def plan(params: Path = PARAMS, rates: Path = typer.Option(Path("docs/rates.json
 
 @app.command("rates")
 @one_line_errors
-def measure_rates(params: Path = PARAMS, out: Path = typer.Option(Path("docs/rates.json"), help="file to write")) -> None:
-    """Per-unit costs and episode lengths of the finished run in data/ (data/timings.jsonl), for `plan`."""
+def measure_rates(
+    run: list[Path] = typer.Option([Path(".")], help="a finished run's workspace (its params.yaml and data/); repeat "
+                                   "for runs of other sizes, e.g. a smoke run and the first stages of `make run`"),
+    out: Path = typer.Option(Path("docs/rates.json"), help="file to write"),
+) -> None:
+    """Rates per kind of stage and episode lengths of finished runs (data/timings.jsonl), for `plan`."""
     import json
 
     from pave_core.artifacts import write_bytes_atomic
     from pave_core.config import load_params
-    from stages.plan import calibrate
+    from stages.plan import TIMINGS_FILE, calibrate
 
-    rates = calibrate(DATA_ROOT, load_params(params))
+    for workspace in run:
+        if not (workspace / DATA_ROOT / TIMINGS_FILE).is_file():
+            raise StageError(f"{workspace / DATA_ROOT / TIMINGS_FILE}: no timed stages (run `dvc repro` there first)")
+    rates = calibrate([(workspace / DATA_ROOT, load_params(workspace / "params.yaml")) for workspace in run])
     write_bytes_atomic(out, (json.dumps(rates, indent=2, sort_keys=True) + "\n").encode())
     typer.echo(f"wrote {out} from {rates['stages_timed']} timed stages")
 

@@ -1,13 +1,16 @@
 """What `dvc repro` is about to run and how long it will take, from rates measured on a real run.
 
 Every `pave-stage` stage command appends its wall time to data/timings.jsonl. `pave-stage rates`
-turns a finished run's timings and artifacts into per-unit costs (seconds per simulated step in one
-process, per encoded anchor, per optimizer update, plus a fixed start-up cost per stage process) and
-mean episode lengths per task, written to docs/rates.json. `pave-stage plan` (what `make run` prints first) lists
-the stages DVC will run, each with its outputs and an estimate: start-up + work x rate, where the
+turns finished runs' timings and artifacts into rates per kind of stage: seconds per unit of work
+in one process (simulated step, encoded anchor, optimizer update) and a fixed cost per stage (the
+process's start-up, building envs and models, loading features), and mean episode lengths per task,
+written to docs/rates.json. A smoke run alone cannot tell the two costs apart (its stages do a
+handful of units each); with the first stages of a full run beside it, a kind measured at two sizes
+gets both from a line through them. `pave-stage plan` (what `make run` prints first) lists the
+stages DVC will run, each with its outputs and an estimate: fixed + work x rate / workers, where the
 work comes from params.yaml (episodes x the measured mean length, capped at the task's horizon;
-updates; critics) and the rate from docs/rates.json, divided among the simulator workers the machine
-has cores for.
+updates; critics) and the rate from docs/rates.json, shared among the simulator workers the
+machine has cores for.
 """
 
 from __future__ import annotations
@@ -83,7 +86,8 @@ def simulator_processes(stage: str, params: Params, cores: int) -> int:
 
 @dataclass(frozen=True)
 class Rates:
-    startup_s: float  # a stage process: interpreter, torch/transformers imports, DVC bookkeeping
+    startup_s: float  # a stage process without work: interpreter, imports, DVC bookkeeping
+    fixed_s: dict[str, float]  # kind -> a stage's cost besides its work (start-up, envs, models, files)
     per_unit_s: dict[str, float]  # kind -> seconds per unit of work in one process
     lengths: dict[str, dict[str, float]]  # episode kind -> task -> mean steps
     cores: int  # of the machine the rates were measured on: simulator workers beyond it add nothing
@@ -95,7 +99,7 @@ class Rates:
             return None
         try:
             raw = json.loads(path.read_text())
-            return cls(raw["startup_s"], raw["per_unit_s"], raw["lengths"], raw["cores"])
+            return cls(raw["startup_s"], raw["fixed_s"], raw["per_unit_s"], raw["lengths"], raw["cores"])
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise StageError(f"{path}: not a rates file written by `pave-stage rates` ({err})") from None
 
@@ -133,8 +137,9 @@ def work(stage: str, params: Params, lengths: dict[str, dict[str, float]]) -> fl
 
 
 def estimate(stage: str, params: Params, rates: Rates) -> float:
-    per_unit = rates.per_unit_s.get(_kind(stage), 0.0) / simulator_processes(stage, params, rates.cores)
-    return rates.startup_s + work(stage, params, rates.lengths) * per_unit
+    kind = _kind(stage)
+    per_unit = rates.per_unit_s.get(kind, 0.0) / simulator_processes(stage, params, rates.cores)
+    return rates.fixed_s.get(kind, rates.startup_s) + work(stage, params, rates.lengths) * per_unit
 
 
 def _collections(path: Path) -> list[Path]:
@@ -178,31 +183,47 @@ def stage_spans(records: list[dict]) -> dict[str, float]:
     return spans
 
 
-def calibrate(data_root: Path, params: Params, cores: int | None = None) -> dict:
-    """Rates from a finished run's data/timings.jsonl and artifacts, on a machine of ``cores`` (this one's)."""
+def fit_line(points: list[tuple[float, float]], fixed_floor: float) -> tuple[float, float]:
+    """(fixed, per unit) of seconds = fixed + per_unit x work over a kind's stages. Stages of two or
+    more sizes (a smoke run and a full one) separate the two by least squares; stages of one size
+    cannot, and then all but ``fixed_floor`` (a stage without work) counts as work."""
+    xs = [x for x, _ in points]
+    if len(set(xs)) >= 2:
+        mean_x, mean_y = statistics.fmean(xs), statistics.fmean(y for _, y in points)
+        slope = sum((x - mean_x) * (y - mean_y) for x, y in points) / sum((x - mean_x) ** 2 for x in xs)
+        intercept = mean_y - slope * mean_x
+        if slope > 0 and intercept >= 0:
+            return intercept, slope
+    return fixed_floor, sum(max(y - fixed_floor, 0.0) for _, y in points) / max(sum(xs), 1e-9)
+
+
+def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None) -> dict:
+    """Rates from finished runs (each a data root with its timings.jsonl and artifacts, and the
+    params it ran with) on a machine of ``cores`` (this one's)."""
     cores = cores or os.cpu_count() or 1
-    records = [json.loads(line) for line in (data_root / TIMINGS_FILE).read_text().splitlines()]
-    spans = stage_spans(records)
-    fixed = [s for stage, s in spans.items() if _kind(stage) == "fixed" and stage != "report"]
+    spans = [(root, params, stage, seconds) for root, params in runs
+             for stage, seconds in stage_spans([json.loads(line) for line in
+                                                (root / TIMINGS_FILE).read_text().splitlines()]).items()]
+    fixed = [s for _, _, stage, s in spans if _kind(stage) == "fixed" and stage != "report"]
     startup = statistics.median(fixed) if fixed else 0.0
-    per_kind: dict[str, list[tuple[float, float]]] = {}
-    for stage, seconds in spans.items():
+    points: dict[str, list[tuple[float, float]]] = {}
+    for root, params, stage, seconds in spans:
         kind = _kind(stage)
-        if kind != "fixed":
-            one_process = max(seconds - startup, 0.0) * simulator_processes(stage, params, cores)
-            per_kind.setdefault(kind, []).append((one_process, measured_work(stage, params, data_root)))
-    per_unit = {kind: sum(s for s, _ in pairs) / max(sum(w for _, w in pairs), 1e-9) for kind, pairs in per_kind.items()}
+        if kind != "fixed":  # x: the units of work of one simulator process
+            units = measured_work(stage, params, root) / simulator_processes(stage, params, cores)
+            points.setdefault(kind, []).append((units, seconds))
+    fits = {kind: fit_line(pairs, startup) for kind, pairs in sorted(points.items())}
     lengths: dict[str, dict[str, list[int]]] = {}
-    for stage in spans:
+    for root, _, stage, _ in spans:
         kind = _kind(stage)
         if kind in ("demo", "rollout", "evaluation"):
-            for manifest in _manifests(stage, data_root):
+            for manifest in _manifests(stage, root):
                 for row in manifest.group_by("task").agg(pl.col("length").sum(), pl.len()).iter_rows(named=True):
                     total = lengths.setdefault(kind, {}).setdefault(row["task"], [0, 0])
                     total[0] += row["length"]
                     total[1] += row["len"]
-    return {"startup_s": round(startup, 2), "per_unit_s": {k: round(v, 6) for k, v in sorted(per_unit.items())},
-            "units": {k: UNITS[k] for k in sorted(per_unit)},
+    return {"startup_s": round(startup, 2), "fixed_s": {k: round(f, 2) for k, (f, _) in fits.items()},
+            "per_unit_s": {k: round(u, 6) for k, (_, u) in fits.items()}, "units": {k: UNITS[k] for k in fits},
             "lengths": {k: {t: round(s / n, 1) for t, (s, n) in sorted(v.items())} for k, v in sorted(lengths.items())},
             "stages_timed": len(spans), "cores": cores}
 

@@ -109,6 +109,12 @@ def test_missing_artifact_is_named(workspace):
     assert code == 2 and "data/r9" in _error_line(output)
 
 
+def test_rates_from_a_workspace_that_never_ran_name_its_timings_and_write_nothing(workspace):
+    code, output = _run("rates", "--run", ".", "--out", "rates.json")
+    assert code == 2 and "data/timings.jsonl: no timed stages" in _error_line(output)
+    assert not (workspace / "rates.json").exists()
+
+
 def test_verify_passes_on_intact_artifacts(workspace):
     code, output = _run("verify")
     assert code == 0 and output.startswith("ok    data/demo")

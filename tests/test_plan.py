@@ -37,29 +37,50 @@ def test_a_stage_span_adds_the_untimed_gap_before_it():
     assert plan.stage_spans(records) == {"a": 13.0, "b": 8.0, "c": 23.0}
 
 
-def test_rates_measured_on_a_run_give_its_stage_times_back(tmp_path, monkeypatch):
-    params = parse_params({})
-    # stage -> timed seconds; every stage starts 1 s after the previous one ended
-    timings = {"pool_base": 7.0, "advantages@1": 9.0, "relabel@1": 8.0, "base_actor": 2008.0, "actor@1": 1208.0,
-               "evaluate_base": 508.0}
+def _timed_run(root, timings: dict[str, float]) -> None:
+    """data/timings.jsonl of a run whose stages each start 1 s after the previous one ended."""
     finished, records = 0.0, []
     for stage, seconds in timings.items():
         finished += 1.0 + seconds
         records.append(json.dumps({"stage": stage, "seconds": seconds, "finished": finished}) + "\n")
-    (tmp_path / plan.TIMINGS_FILE).write_text("".join(records))
+    root.mkdir(parents=True, exist_ok=True)
+    (root / plan.TIMINGS_FILE).write_text("".join(records))
+
+
+def test_rates_measured_on_a_run_give_its_stage_times_back(tmp_path, monkeypatch):
+    params = parse_params({})
+    _timed_run(tmp_path, {"pool_base": 7.0, "advantages@1": 9.0, "relabel@1": 8.0, "base_actor": 2008.0,
+                          "actor@1": 1208.0, "evaluate_base": 508.0})
     monkeypatch.setattr(plan, "measured_work", lambda stage, params, root: {"evaluate_base": 25000.0}.get(
         stage, plan.work(stage, params, {})))
     monkeypatch.setattr(plan, "_manifests", lambda stage, root: [])
-    rates = plan.calibrate(tmp_path, params, cores=2)
+    rates = plan.calibrate([(tmp_path, params)], cores=2)
     assert rates["startup_s"] == 9.0  # the median of the stages without work
-    # evaluate ran its episodes in 2 workers: 500 s of 2 processes for 25000 steps
+    # one size per kind: all but the start-up is work; evaluate ran in 2 workers: 500 s x 2 for 25000 steps
+    assert rates["fixed_s"] == {"actor": 9.0, "evaluation": 9.0}
     assert rates["per_unit_s"] == {"actor": pytest.approx(0.2), "evaluation": pytest.approx(0.04)}
     lengths = {"evaluation": {"Lift": 50.0, "Stack": 100.0, "PickPlaceCan": 350.0}}  # 50 episodes each: 25000
-    measured = plan.Rates(rates["startup_s"], rates["per_unit_s"], lengths, rates["cores"])
+    measured = plan.Rates(rates["startup_s"], rates["fixed_s"], rates["per_unit_s"], lengths, rates["cores"])
     assert plan.estimate("base_actor", params, measured) == pytest.approx(2009.0)
     assert plan.estimate("evaluate_base", params, measured) == pytest.approx(509.0)
-    one_core = plan.Rates(rates["startup_s"], rates["per_unit_s"], lengths, cores=1)
+    one_core = plan.Rates(rates["startup_s"], rates["fixed_s"], rates["per_unit_s"], lengths, cores=1)
     assert plan.estimate("evaluate_base", params, one_core) == pytest.approx(1009.0)  # the 2 workers share a core
+
+
+def test_runs_of_two_sizes_separate_a_stage_s_fixed_cost_from_its_rate(tmp_path, monkeypatch):
+    smoke = parse_params({"actor": {"steps": 40, "curriculum_steps": 10, "warmup_steps": 5}})
+    full = parse_params({})
+    # a stage's span (its timed seconds and the 1 s gap before it): 30 s besides the updates (start-up,
+    # model, features), then 0.2 s per update
+    _timed_run(tmp_path / "smoke", {"pool_base": 5.0, "base_actor": 38.0 - 1.0, "blind_actor": 38.0 - 1.0})
+    _timed_run(tmp_path / "full", {"pool_base": 5.0, "base_actor": 2030.0 - 1.0})
+    monkeypatch.setattr(plan, "_manifests", lambda stage, root: [])
+    rates = plan.calibrate([(tmp_path / "smoke", smoke), (tmp_path / "full", full)], cores=2)
+    assert rates["fixed_s"]["actor"] == pytest.approx(30.0) and rates["per_unit_s"]["actor"] == pytest.approx(0.2)
+    assert rates["startup_s"] == 6.0
+    # from the smoke run alone all but the start-up is taken for work: 0.8 s per update, 4 times too much
+    alone = plan.calibrate([(tmp_path / "smoke", smoke)], cores=2)
+    assert alone["per_unit_s"]["actor"] == pytest.approx((38.0 - 6.0) / 40)
 
 
 def test_episodes_run_in_as_many_processes_as_workers_cores_and_episodes_allow():
