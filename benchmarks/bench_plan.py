@@ -1,0 +1,52 @@
+"""How close `pave-stage plan` comes: its estimate of every stage a finished run timed, against the
+stage's measured span (data/timings.jsonl: the timed body plus the gap before it), and the totals.
+
+A run whose timings went into docs/rates.json checks nothing; a run at another scale, or of another
+task family, does (e.g. make libero's workspace against rates from robosuite runs).
+
+Usage: python benchmarks/bench_plan.py --run data/libero --out benchmarks/results/plan-libero.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from pave_core.config import load_params
+from stages.plan import TIMINGS_FILE, Rates, estimate, stage_spans
+
+from results_file import write_results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run", type=Path, required=True, help="a finished run's workspace (params.yaml, data/)")
+    parser.add_argument("--rates", type=Path, default=Path("docs/rates.json"))
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/plan.json"))
+    args = parser.parse_args()
+    rates = Rates.load(args.rates)
+    if rates is None:
+        raise SystemExit(f"{args.rates}: missing (`pave-stage rates` writes it)")
+    params = load_params(args.run / "params.yaml")
+    records = [json.loads(line) for line in (args.run / "data" / TIMINGS_FILE).read_text().splitlines()]
+    stages = {stage: {"estimate_s": round(estimate(stage, params, rates), 1), "measured_s": round(seconds, 1)}
+              for stage, seconds in stage_spans(records).items()}
+    for row in stages.values():
+        row["estimate_over_measured"] = round(row["estimate_s"] / row["measured_s"], 2)
+    total_estimate = sum(row["estimate_s"] for row in stages.values())
+    total_measured = sum(row["measured_s"] for row in stages.values())
+    for stage, row in stages.items():
+        print(f"{stage:<18} estimate {row['estimate_s']:>8.0f} s  measured {row['measured_s']:>8.0f} s  "
+              f"{row['estimate_over_measured']:.2f}x")
+    print(f"{'total':<18} estimate {total_estimate:>8.0f} s  measured {total_measured:>8.0f} s  "
+          f"{total_estimate / total_measured:.2f}x")
+    write_results(args.out, {"run": str(args.run), "rates": str(args.rates), "cpu_count": os.cpu_count(),
+                             "stages": stages, "total_estimate_s": round(total_estimate, 1),
+                             "total_measured_s": round(total_measured, 1),
+                             "total_estimate_over_measured": round(total_estimate / total_measured, 2)})
+
+
+if __name__ == "__main__":
+    main()
