@@ -156,8 +156,9 @@ def _difference(pairs: list[tuple[int, dict, dict]]) -> str:
     a = {k: v for seed, outcomes, _ in pairs for k, v in _keyed(outcomes, seed).items()}
     b = {k: v for seed, _, outcomes in pairs for k, v in _keyed(outcomes, seed).items()}
     d = paired_difference(a, b, {k: k[0] for k in a})
-    if d.clusters < 2:
-        return f"{100 * d.mean:+.1f} (1 seed)"
+    if d.clusters < 2:  # no seed-to-seed variation to cluster by: the states-paired error, said so
+        d = paired_difference(a, b)
+        return f"{100 * d.mean:+.1f} ± {100 * d.se:.1f} (1 seed: states paired, not clustered)"
     return f"{100 * d.mean:+.1f} ± {100 * d.se:.1f}" + (f" ({d.z:.1f} SE)" if math.isfinite(d.z) else "")
 
 
@@ -269,10 +270,11 @@ def tabulate_diagnostics(ablations: list[dict], runs: dict[str, dict], seeds: li
     return "\n".join(lines)
 
 
-def _live_runs() -> dict[str, dict]:
-    shown = subprocess.run(["dvc", "exp", "show", "--json"], check=True, capture_output=True, text=True).stdout
-    runs = experiments(json.loads(shown))
-    return with_outcomes(runs, list(runs))
+def _exp_show(commits: int) -> dict[str, dict]:
+    """The experiments of the last ``commits`` commits (`dvc exp show -n`; -A walks every commit, minutes)."""
+    shown = subprocess.run(["dvc", "exp", "show", "--json", "-n", str(commits)], check=True, capture_output=True,
+                           text=True).stdout
+    return experiments(json.loads(shown))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -289,6 +291,9 @@ def main(argv: list[str] | None = None) -> int:
                             "snapshot and tabulate take several")
         p.add_argument("--split", choices=("heldout", "dev"), default="heldout",
                        help="dev: tuning runs, evaluated on the dev states and named NAME-dev-sN")
+        if name != "queue":
+            p.add_argument("--commits", type=int, default=1,
+                           help="read the experiments queued on the last N commits (1: the checked-out one)")
     queue, snapshot, table = (sub.choices[n] for n in ("queue", "snapshot", "tabulate"))
     queue.add_argument("--target", action="append", default=[],
                        help="only this dvc stage and its upstream, e.g. evaluate_base")
@@ -313,8 +318,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     tags = [split_tag(args.split, tag) for tag in (args.tag or [None])]
     if args.command == "snapshot":
-        shown = subprocess.run(["dvc", "exp", "show", "--json"], check=True, capture_output=True, text=True).stdout
-        runs = experiments(json.loads(shown))
+        runs = _exp_show(args.commits)
         names = [n for a, tag, _ in _variants(ablations, tags) for s in args.seeds
                  if (n := experiment_name(a, s, args.profile, tag)) in runs]
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -323,7 +327,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if bool(args.write) != bool(args.block):
         parser.error("--write and --block go together")
-    runs = json.loads(args.source.read_text())["experiments"] if args.source else _live_runs()
+    if args.source:
+        runs = json.loads(args.source.read_text())["experiments"]
+    else:
+        found = _exp_show(args.commits)
+        runs = with_outcomes(found, list(found))
     kinds = tuple(args.rows or ("base", "last"))
     if kinds == ("conditions",):
         text = tabulate_conditions(ablations, runs, args.seeds, args.profile, tags)

@@ -161,7 +161,10 @@ def test_conditions_and_diagnostics_tables_from_their_metrics():
                                                          "negative": _outcomes([1, 0, 0, 0])}}}}
     entry = {"name": "e", "set": [], "rows": {"last": "x"}}
     (row,) = ablations.tabulate_conditions([entry], runs, [0]).splitlines()[2:]
-    assert row == "| e | 1 | 0 | 75.0 | 50.0 | 25.0 | +25.0 (1 seed) | +50.0 (1 seed) |"
+    # one seed: the states-paired error; positive - null d = 0, 0, 1, 0: sqrt(0.75 / (4 x 3)) = 0.25;
+    # positive - negative d = 0, 1, 1, 0: sqrt(1 / 12) = 0.289
+    one_seed = "(1 seed: states paired, not clustered)"
+    assert row == f"| e | 1 | 0 | 75.0 | 50.0 | 25.0 | +25.0 ± 25.0 {one_seed} | +50.0 ± 28.9 {one_seed} |"
     (row,) = ablations.tabulate_diagnostics([entry], runs, [0]).splitlines()[2:]
     assert row == "| e | 1 | Lift | 0 | 3/4 | 0.50 | 0.90 | — | 0.75 |"
 
