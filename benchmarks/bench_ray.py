@@ -56,7 +56,8 @@ def same_bytes(a: Path, b: Path) -> bool:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/ray.json"))
-    parser.add_argument("--episodes", type=int, default=12)
+    parser.add_argument("--episodes", type=int, default=48,
+                        help="a collection stage's size: a dozen would time mostly worker start-up")
     args = parser.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
     jobs = [EpisodeJob("Lift", state, "demo", 0) for state in init_state_ids("demo", args.episodes)]
