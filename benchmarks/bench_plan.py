@@ -10,12 +10,11 @@ Usage: python benchmarks/bench_plan.py --run data/libero --out benchmarks/result
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 
 from pave_core.config import load_params
-from stages.plan import TIMINGS_FILE, Rates, estimate, stage_spans
+from stages.plan import Rates, estimate, read_timings, stage_spans
 
 from results_file import write_results
 
@@ -30,9 +29,8 @@ def main() -> None:
     if rates is None:
         raise SystemExit(f"{args.rates}: missing (`pave-stage rates` writes it)")
     params = load_params(args.run / "params.yaml")
-    records = [json.loads(line) for line in (args.run / "data" / TIMINGS_FILE).read_text().splitlines()]
     stages = {stage: {"estimate_s": round(estimate(stage, params, rates), 1), "measured_s": round(seconds, 1)}
-              for stage, seconds in stage_spans(records).items()}
+              for stage, seconds in stage_spans(read_timings(args.run / "data")).items()}
     for row in stages.values():
         row["estimate_over_measured"] = round(row["estimate_s"] / row["measured_s"], 2)
     total_estimate = sum(row["estimate_s"] for row in stages.values())

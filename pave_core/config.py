@@ -45,13 +45,11 @@ class SimParams(_Section):
     @classmethod
     def _known_tasks(cls, tasks: list[str]) -> list[str]:
         for name in tasks:
-            _check_task(name)
-            original = get_task(name).original
-            if original is not None:  # no expert, no demos: it is evaluated in its original's place
-                raise ValueError(f"{name!r} is LIBERO-PRO's variant of {original!r}, an evaluation condition: "
-                                 f"list {original!r} and add robustness.dimensions liberopro_*")
-            suite = get_task(name).suite
-            if suite is not None and suite not in SCRIPTED_LIBERO_SUITES:  # collect_demo would stop at it
+            spec = get_task(name)  # its UnknownTaskError is a ValueError: pydantic reports it under the key
+            if spec.original is not None:  # no expert, no demos: it is evaluated in its original's place
+                raise ValueError(f"{name!r} is LIBERO-PRO's variant of {spec.original!r}, an evaluation condition: "
+                                 f"list {spec.original!r} and add robustness.dimensions liberopro_*")
+            if spec.suite is not None and spec.suite not in SCRIPTED_LIBERO_SUITES:  # collect_demo would stop at it
                 raise ValueError(f"{name!r} has no scripted expert, so no demonstrations: LIBERO's experts cover "
                                  f"{', '.join(SCRIPTED_LIBERO_SUITES)} (pave_core/sim/libero_experts.py)")
         if len(set(tasks)) != len(tasks):

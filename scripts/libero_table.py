@@ -58,15 +58,15 @@ def _table(name: str, value_type: str, suites: dict[str, list[tuple]]) -> list[s
     return lines
 
 
-def _parses(path: Path) -> bool:
-    """Whether bddl parses the file (LIBERO's parser raises a bare Exception on a malformed one)."""
+def _language(path: Path) -> str | None:
+    """The bddl file's ``:language``, or None where bddl cannot parse it (LIBERO's parser raises a bare
+    Exception on a malformed file)."""
     from pave_core.sim.libero import bddl_language
 
     try:
-        bddl_language(path)
+        return bddl_language(path)
     except Exception:  # noqa: BLE001 - bddl.parsing raises plain Exception
-        return False
-    return True
+        return None
 
 
 def _variant_tasks(variant: str, suite: str) -> list[tuple[int, str, str]]:
@@ -82,11 +82,11 @@ def _variant_tasks(variant: str, suite: str) -> list[tuple[int, str, str]]:
     for i in range(bench.n_tasks):
         task = bench.get_task(i)
         path = liberopro_file(variant, task.name, "bddl")
-        if _parses(path) == ((variant, task.name) in MALFORMED):
-            raise RuntimeError(f"{path}: parses={_parses(path)}, but MALFORMED says otherwise; update it")
-        if (variant, task.name) in MALFORMED:
+        language = _language(path)
+        if (language is None) != ((variant, task.name) in MALFORMED):
+            raise RuntimeError(f"{path}: parses={language is not None}, but MALFORMED says otherwise; update it")
+        if language is None:
             continue
-        language = bddl_language(path)
         edited = language != bddl_language(libero_bddl_file(suite, i))
         rows.append((i, task.name, language if edited else task.language))
     return rows

@@ -57,6 +57,11 @@ def record_timing(stage: str, seconds: float, data_root: Path) -> None:
         log.write(json.dumps({"stage": stage, "seconds": round(seconds, 2), "finished": time.time()}) + "\n")
 
 
+def read_timings(data_root: Path) -> list[dict]:
+    """The records of ``data_root``'s timings.jsonl, in the order the stages finished."""
+    return [json.loads(line) for line in (data_root / TIMINGS_FILE).read_text().splitlines()]
+
+
 def _kind(stage: str) -> str:
     base = stage.split("@")[0]
     if base in COLLECTIONS:
@@ -202,8 +207,7 @@ def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None) -> dict
     params it ran with) on a machine of ``cores`` (this one's)."""
     cores = cores or os.cpu_count() or 1
     spans = [(root, params, stage, seconds) for root, params in runs
-             for stage, seconds in stage_spans([json.loads(line) for line in
-                                                (root / TIMINGS_FILE).read_text().splitlines()]).items()]
+             for stage, seconds in stage_spans(read_timings(root)).items()]
     fixed = [s for _, _, stage, s in spans if _kind(stage) == "fixed" and stage != "report"]
     startup = statistics.median(fixed) if fixed else 0.0
     points: dict[str, list[tuple[float, float]]] = {}

@@ -493,21 +493,16 @@ class _Source:
     def is_video(self, key: str) -> bool:
         return self.info["features"][key]["dtype"] == "video"
 
-    def _schema_names(self, name: str) -> set[str]:
-        try:
-            return set(pq.read_schema(self.path(name)).names)
-        except (pa.ArrowException, OSError) as err:
-            raise self.fail(name, f"unreadable Parquet ({type(err).__name__}: {err})") from None
-
-    def _columns(self, name: str, columns: list[str]) -> pa.Table:
-        """Those columns of one Parquet file of the dataset; a missing one is refused by name."""
+    def _columns(self, name: str, columns: list[str], optional: tuple[str, ...] = ()) -> pa.Table:
+        """Those columns of one Parquet file of the dataset, and those of ``optional`` it has; a
+        missing one of ``columns`` is refused by name."""
         path = self.path(name)
-        present = self._schema_names(name)
         try:
+            present = set(pq.read_schema(path).names)
             missing = [c for c in columns if c not in present]
             if missing:
                 raise self.fail(name, f"no column {missing[0]!r}")
-            return pq.read_table(path, columns=columns)
+            return pq.read_table(path, columns=columns + [c for c in optional if c in present])
         except (pa.ArrowException, OSError) as err:
             raise self.fail(name, f"unreadable Parquet ({type(err).__name__}: {err})") from None
 
@@ -536,8 +531,7 @@ class _Source:
         columns = ["episode_index", "length", "dataset_from_index", "dataset_to_index", "data/chunk_index",
                    "data/file_index"] + [f"videos/{k}/{c}" for k in video_keys
                                          for c in ("chunk_index", "file_index", "from_timestamp")]
-        rows = [(name, row) for name in names for row in self._columns(name, columns + [
-            c for c in (SPLIT_COLUMN,) if c in self._schema_names(name)]).to_pylist()]
+        rows = [(name, row) for name in names for row in self._columns(name, columns, (SPLIT_COLUMN,)).to_pylist()]
         rows.sort(key=lambda item: item[1]["episode_index"])
         if len(rows) != self.info["total_episodes"]:
             raise self.fail(INFO_FILE, f"total_episodes is {self.info['total_episodes']} but {EPISODES_DIR} "

@@ -234,6 +234,11 @@ def liberopro_file(variant: str, stem: str, kind: str) -> Path:
     return path
 
 
+def _variant_stem(variant: str, index: int) -> str:
+    """The file stem of task ``index`` of LIBERO-PRO's ``variant`` suite: its original task's bddl stem."""
+    return LIBERO_TASKS[LIBERO_PRO_SUITES[variant][0]][index][0]
+
+
 def bddl_language(path: Path) -> str:
     """The ``:language`` of a bddl file, as LIBERO's parser reads it (what a LIBERO-PRO variant edits)."""
     import_libero()
@@ -244,8 +249,8 @@ def bddl_language(path: Path) -> str:
 
 def libero_bddl_file(suite: str, index: int) -> Path:
     """Path of the bddl file of task ``index`` of ``suite`` (a LIBERO suite or a LIBERO-PRO variant suite)."""
-    if suite in LIBERO_PRO_SUITES:  # a variant's file has its original's stem
-        return liberopro_file(suite, LIBERO_TASKS[LIBERO_PRO_SUITES[suite][0]][index][0], "bddl")
+    if suite in LIBERO_PRO_SUITES:
+        return liberopro_file(suite, _variant_stem(suite, index), "bddl")
     bench = libero_benchmark(suite)
     return Path(bench.get_task_bddl_file_path(index))
 
@@ -258,8 +263,7 @@ def fixed_init_states(suite: str, index: int) -> np.ndarray:
         import torch
 
         # LIBERO's own loader (benchmark.get_task_init_states): the file is a pickled ndarray.
-        stem = LIBERO_TASKS[LIBERO_PRO_SUITES[suite][0]][index][0]
-        loaded = torch.load(liberopro_file(suite, stem, "init"), weights_only=False)
+        loaded = torch.load(liberopro_file(suite, _variant_stem(suite, index), "init"), weights_only=False)
     else:
         with _quiet():
             loaded = libero_benchmark(suite).get_task_init_states(index)
