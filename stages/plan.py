@@ -3,13 +3,12 @@
 Every `pave-stage` stage command appends its wall time to data/timings.jsonl. `pave-stage rates`
 turns finished runs' timings and artifacts into rates per kind of stage: seconds per unit of work
 in one process (simulated step, encoded anchor, optimizer update) and a fixed cost per stage (the
-process's start-up, building envs and models, loading features), and mean episode lengths per task,
-written to docs/rates.json. A smoke run alone cannot tell the two costs apart (its stages do a
+process's start-up, building envs and models, loading features), and per task the share of episodes
+that succeeded and their mean length, written to docs/rates.json. A smoke run alone cannot tell the two costs apart (its stages do a
 handful of units each); with the first stages of a full run beside it, a kind measured at two sizes
 gets both from a line through them. `pave-stage plan` (what `make run` prints first) lists the
 stages DVC will run, each with its outputs and an estimate: fixed + work x rate / workers, where the
-work comes from params.yaml (episodes x the measured mean length, capped at the task's horizon;
-updates; critics) and the rate from docs/rates.json, shared among the simulator workers the
+work comes from params.yaml (episodes x their expected length; updates; critics) and the rate from docs/rates.json, shared among the simulator workers the
 machine has cores for.
 """
 
@@ -94,7 +93,7 @@ class Rates:
     startup_s: float  # a stage process without work: interpreter, imports, DVC bookkeeping
     fixed_s: dict[str, float]  # kind -> a stage's cost besides its work (start-up, envs, models, files)
     per_unit_s: dict[str, float]  # kind -> seconds per unit of work in one process
-    lengths: dict[str, dict[str, float]]  # episode kind -> task -> mean steps
+    episodes: dict[str, dict[str, dict]]  # episode kind -> task -> success_rate, success_length
     cores: int  # of the machine the rates were measured on: simulator workers beyond it add nothing
 
     @classmethod
@@ -104,18 +103,29 @@ class Rates:
             return None
         try:
             raw = json.loads(path.read_text())
-            return cls(raw["startup_s"], raw["fixed_s"], raw["per_unit_s"], raw["lengths"], raw["cores"])
+            return cls(raw["startup_s"], raw["fixed_s"], raw["per_unit_s"], raw["episodes"], raw["cores"])
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise StageError(f"{path}: not a rates file written by `pave-stage rates` ({err})") from None
 
 
-def work(stage: str, params: Params, lengths: dict[str, dict[str, float]]) -> float:
-    """Units of work of a stage under ``params`` (see UNITS), before it runs."""
+def expected_length(measured: dict | None, horizon: int) -> float:
+    """Mean steps of an episode that stops at success or at ``horizon``: successes take the length
+    they took when measured, failures run to the horizon. Lengths are not carried over as measured
+    because a failure's length is the horizon of the run it came from (a smoke run's is short). A
+    task never measured is taken at its horizon (failures dominate the cost)."""
+    if not measured or not measured["success_rate"]:
+        return float(horizon)
+    rate = measured["success_rate"]
+    return rate * min(measured["success_length"], horizon) + (1 - rate) * horizon
+
+
+def work(stage: str, params: Params, episodes: dict[str, dict[str, dict]]) -> float:
+    """Units of work of a stage under ``params`` (see UNITS), before it runs; ``episodes`` as in
+    Rates."""
     kind, sim = _kind(stage), params.sim
 
     def steps(episode_kind: str, per_task: int) -> float:
-        # a task never measured: assume its episodes run to the horizon (failures dominate the cost)
-        return sum(per_task * min(lengths.get(episode_kind, {}).get(t, sim.task_horizon(t)), sim.task_horizon(t))
+        return sum(per_task * expected_length(episodes.get(episode_kind, {}).get(t), sim.task_horizon(t))
                    for t in sim.tasks)
 
     base = stage.split("@")[0]
@@ -144,7 +154,7 @@ def work(stage: str, params: Params, lengths: dict[str, dict[str, float]]) -> fl
 def estimate(stage: str, params: Params, rates: Rates) -> float:
     kind = _kind(stage)
     per_unit = rates.per_unit_s.get(kind, 0.0) / simulator_processes(stage, params, rates.cores)
-    return rates.fixed_s.get(kind, rates.startup_s) + work(stage, params, rates.lengths) * per_unit
+    return rates.fixed_s.get(kind, rates.startup_s) + work(stage, params, rates.episodes) * per_unit
 
 
 def _collections(path: Path) -> list[Path]:
@@ -217,18 +227,22 @@ def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None) -> dict
             units = measured_work(stage, params, root) / simulator_processes(stage, params, cores)
             points.setdefault(kind, []).append((units, seconds))
     fits = {kind: fit_line(pairs, startup) for kind, pairs in sorted(points.items())}
-    lengths: dict[str, dict[str, list[int]]] = {}
+    counts: dict[str, dict[str, list[int]]] = {}  # kind -> task -> [episodes, successes, their steps]
     for root, _, stage, _ in spans:
         kind = _kind(stage)
         if kind in ("demo", "rollout", "evaluation"):
             for manifest in _manifests(stage, root):
-                for row in manifest.group_by("task").agg(pl.col("length").sum(), pl.len()).iter_rows(named=True):
-                    total = lengths.setdefault(kind, {}).setdefault(row["task"], [0, 0])
-                    total[0] += row["length"]
-                    total[1] += row["len"]
+                success = pl.col("outcome") == "success"
+                for row in manifest.group_by("task").agg(pl.len().alias("episodes"), success.sum().alias("successes"),
+                                                         pl.col("length").filter(success).sum().alias("steps")
+                                                         ).iter_rows(named=True):
+                    total = counts.setdefault(kind, {}).setdefault(row["task"], [0, 0, 0])
+                    for i, key in enumerate(("episodes", "successes", "steps")):
+                        total[i] += row[key]
     return {"startup_s": round(startup, 2), "fixed_s": {k: round(f, 2) for k, (f, _) in fits.items()},
             "per_unit_s": {k: round(u, 6) for k, (_, u) in fits.items()}, "units": {k: UNITS[k] for k in fits},
-            "lengths": {k: {t: round(s / n, 1) for t, (s, n) in sorted(v.items())} for k, v in sorted(lengths.items())},
+            "episodes": {k: {t: {"success_rate": round(won / n, 4), "success_length": round(steps / won, 1) if won else None}
+                             for t, (n, won, steps) in sorted(v.items())} for k, v in sorted(counts.items())},
             "stages_timed": len(spans), "cores": cores}
 
 

@@ -3,6 +3,7 @@ measured from a run that give its stages' times back."""
 
 import json
 
+import polars as pl
 import pytest
 
 from pave_core.config import parse_params
@@ -17,17 +18,34 @@ def test_dvc_stage_names():
          "weights"]
 
 
-def test_work_is_episodes_times_measured_lengths_capped_at_the_horizon():
+def test_work_is_episodes_times_their_expected_length():
     params = parse_params({"sim": {"tasks": ["Lift", "Stack"], "horizon": {"Stack": 50}},
                            "actor": {"curriculum_tasks": [], "curriculum_steps": 0}})
-    lengths = {"evaluation": {"Lift": 40.0, "Stack": 170.0}, "demo": {"Lift": 35.0}}
-    assert plan.work("evaluate@2", params, lengths) == 50 * 40 + 50 * 50  # Stack capped at its horizon 50
-    assert plan.work("conditions@1", params, lengths) == 2 * 20 * (40 + 50)
-    assert plan.work("robustness_base", params, lengths) == 7 * 10 * (40 + 50)
-    assert plan.work("collect_demo", params, lengths) == 50 * 35 + 50 * 50  # Stack unmeasured: its horizon
-    assert plan.work("base_actor", params, lengths) == 10000 and plan.work("actor@1", params, lengths) == 6000
-    assert plan.work("critic@1", params, lengths) == 1500 * 3  # 5 critics, 2 at a time
-    assert plan.work("pool@1", params, lengths) == 0
+    episodes = {"evaluation": {"Lift": {"success_rate": 0.5, "success_length": 40.0},
+                               "Stack": {"success_rate": 1.0, "success_length": 170.0}},
+                "demo": {"Lift": {"success_rate": 1.0, "success_length": 35.0}},
+                "rollout": {"Lift": {"success_rate": 0.0, "success_length": None}}}
+    # Lift: half succeed in 40 steps, half fail at the horizon 90: 65; Stack's successes capped at its horizon 50
+    assert plan.work("evaluate@2", params, episodes) == 50 * 65 + 50 * 50
+    assert plan.work("conditions@1", params, episodes) == 2 * 20 * (65 + 50)
+    assert plan.work("robustness_base", params, episodes) == 7 * 10 * (65 + 50)
+    assert plan.work("collect_demo", params, episodes) == 50 * 35 + 50 * 50  # Stack unmeasured: its horizon
+    # failures measured at a smoke run's short horizon run to this run's horizon
+    assert plan.work("collect@1", params, episodes) == 16 * (90 + 50)
+    assert plan.work("base_actor", params, episodes) == 10000 and plan.work("actor@1", params, episodes) == 6000
+    assert plan.work("critic@1", params, episodes) == 1500 * 3  # 5 critics, 2 at a time
+    assert plan.work("pool@1", params, episodes) == 0
+
+
+def test_rates_keep_each_task_s_success_rate_and_success_length(tmp_path, monkeypatch):
+    _timed_run(tmp_path, {"evaluate_base": 100.0})
+    manifest = pl.DataFrame({"task": ["Lift", "Lift", "Lift", "Lift", "Stack"],
+                             "outcome": ["success", "success", "failure", "success", "failure"],
+                             "length": [30, 42, 90, 36, 180]})
+    monkeypatch.setattr(plan, "_manifests", lambda stage, root: [manifest])
+    rates = plan.calibrate([(tmp_path, parse_params({}))], cores=2)
+    assert rates["episodes"] == {"evaluation": {"Lift": {"success_rate": 0.75, "success_length": 36.0},
+                                                "Stack": {"success_rate": 0.0, "success_length": None}}}
 
 
 def test_a_stage_span_adds_the_untimed_gap_before_it():
@@ -59,11 +77,12 @@ def test_rates_measured_on_a_run_give_its_stage_times_back(tmp_path, monkeypatch
     # one size per kind: all but the start-up is work; evaluate ran in 2 workers: 500 s x 2 for 25000 steps
     assert rates["fixed_s"] == {"actor": 9.0, "evaluation": 9.0}
     assert rates["per_unit_s"] == {"actor": pytest.approx(0.2), "evaluation": pytest.approx(0.04)}
-    lengths = {"evaluation": {"Lift": 50.0, "Stack": 100.0, "PickPlaceCan": 350.0}}  # 50 episodes each: 25000
-    measured = plan.Rates(rates["startup_s"], rates["fixed_s"], rates["per_unit_s"], lengths, rates["cores"])
+    episodes = {"evaluation": {t: {"success_rate": 1.0, "success_length": n}  # 50 episodes each: 25000 steps
+                               for t, n in (("Lift", 50.0), ("Stack", 100.0), ("PickPlaceCan", 350.0))}}
+    measured = plan.Rates(rates["startup_s"], rates["fixed_s"], rates["per_unit_s"], episodes, rates["cores"])
     assert plan.estimate("base_actor", params, measured) == pytest.approx(2009.0)
     assert plan.estimate("evaluate_base", params, measured) == pytest.approx(509.0)
-    one_core = plan.Rates(rates["startup_s"], rates["fixed_s"], rates["per_unit_s"], lengths, cores=1)
+    one_core = plan.Rates(rates["startup_s"], rates["fixed_s"], rates["per_unit_s"], episodes, cores=1)
     assert plan.estimate("evaluate_base", params, one_core) == pytest.approx(1009.0)  # the 2 workers share a core
 
 
