@@ -4,12 +4,13 @@ Every `pave-stage` stage command appends its wall time to data/timings.jsonl. `p
 turns finished runs' timings and artifacts into rates per kind of stage: seconds per unit of work
 in one process (simulated step, encoded anchor, optimizer update) and a fixed cost per stage (the
 process's start-up, building envs and models, loading features), and per task the share of episodes
-that succeeded and their mean length, written to docs/rates.json. A smoke run alone cannot tell the two costs apart (its stages do a
-handful of units each); with the first stages of a full run beside it, a kind measured at two sizes
-gets both from a line through them. `pave-stage plan` (what `make run` prints first) lists the
-stages DVC will run, each with its outputs and an estimate: fixed + work x rate / workers, where the
-work comes from params.yaml (episodes x their expected length; updates; critics) and the rate from docs/rates.json, shared among the simulator workers the
-machine has cores for.
+that succeeded and their mean length, written to docs/rates.json. A smoke run alone cannot tell the
+two costs apart (its stages do a handful of units each); with the first stages of a full run beside
+it, a kind measured at two sizes gets both from a line through them. `pave-stage plan` (what `make
+run` prints first) lists the stages DVC will run, each with its outputs and an estimate: fixed +
+work x rate / workers, where the work comes from params.yaml (episodes x their expected length;
+updates; critics) and the rate from docs/rates.json, shared among the simulator workers the machine
+has cores for.
 """
 
 from __future__ import annotations
@@ -227,22 +228,21 @@ def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None) -> dict
             units = measured_work(stage, params, root) / simulator_processes(stage, params, cores)
             points.setdefault(kind, []).append((units, seconds))
     fits = {kind: fit_line(pairs, startup) for kind, pairs in sorted(points.items())}
-    counts: dict[str, dict[str, list[int]]] = {}  # kind -> task -> [episodes, successes, their steps]
+    episodes: dict[str, list[pl.DataFrame]] = {}  # kind -> the manifests of its stages
     for root, _, stage, _ in spans:
-        kind = _kind(stage)
-        if kind in ("demo", "rollout", "evaluation"):
-            for manifest in _manifests(stage, root):
-                success = pl.col("outcome") == "success"
-                for row in manifest.group_by("task").agg(pl.len().alias("episodes"), success.sum().alias("successes"),
-                                                         pl.col("length").filter(success).sum().alias("steps")
-                                                         ).iter_rows(named=True):
-                    total = counts.setdefault(kind, {}).setdefault(row["task"], [0, 0, 0])
-                    for i, key in enumerate(("episodes", "successes", "steps")):
-                        total[i] += row[key]
+        if _kind(stage) in ("demo", "rollout", "evaluation"):
+            episodes.setdefault(_kind(stage), []).extend(m.select("task", "outcome", "length")
+                                                         for m in _manifests(stage, root))
+    success = pl.col("outcome") == "success"
+    by_task = {kind: pl.concat(frames).group_by("task").agg(
+        success.mean().alias("success_rate"), pl.col("length").filter(success).mean().alias("success_length")
+    ).sort("task") for kind, frames in sorted(episodes.items()) if frames}
     return {"startup_s": round(startup, 2), "fixed_s": {k: round(f, 2) for k, (f, _) in fits.items()},
             "per_unit_s": {k: round(u, 6) for k, (_, u) in fits.items()}, "units": {k: UNITS[k] for k in fits},
-            "episodes": {k: {t: {"success_rate": round(won / n, 4), "success_length": round(steps / won, 1) if won else None}
-                             for t, (n, won, steps) in sorted(v.items())} for k, v in sorted(counts.items())},
+            "episodes": {kind: {row["task"]: {"success_rate": round(row["success_rate"], 4),
+                                              "success_length": None if row["success_length"] is None
+                                              else round(row["success_length"], 1)}
+                                for row in table.iter_rows(named=True)} for kind, table in by_task.items()},
             "stages_timed": len(spans), "cores": cores}
 
 
