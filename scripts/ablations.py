@@ -18,7 +18,8 @@ A seed sets every trained part's seed (actor, critic, rollout noise); the frozen
 
 Tables: a row's mean is over seeds (± their sample standard deviation) with each seed's mean;
 per task, the success pooled over seeds with its 95% Wilson interval. `--against NAME` adds the
-paired difference to experiment NAME's row of the same round (`base`: the row's own base actor),
+paired difference to experiment NAME's row of the same round (`base`: the row's own base actor;
+`untagged`: the same ablation queued without `--tag`, e.g. `--tag x8` against the default horizon),
 over the same (seed, task, state) episodes, with its standard error clustered by seed. `--rows
 rounds` gives one row per evaluated round (0 = base), `conditions` the Table 8 rows (positive,
 null, negative on the same states), `diagnostics` the label diagnostics per round and task.
@@ -178,16 +179,18 @@ def _variants(ablations: list[dict], tags: Sequence[str | None]):
 
 def tabulate(ablations: list[dict], runs: dict[str, dict], seeds: list[int], profile: str | None = None,
              kinds: tuple[str, ...] = ("base", "last"), tags: Sequence[str | None] = (None,),
-             against: str | None = None) -> str:
+             against: str | None = None, untagged: str | None = None) -> str:
     """Success rows of each ablation under each tag (``runs``: experiment name -> params, metrics
-    and, for ``against``, outcomes)."""
+    and, for ``against``, outcomes). ``against="untagged"`` pairs each row with the same ablation
+    under the ``untagged`` tag (the split's own: None on held-out, "dev" on dev)."""
     tasks = sorted({t for run in runs.values() for f, m in run["metrics"].items() if f.endswith("/metrics.json")
                     for t in m.get("success_rate", {})})
     lines = _header(tasks, against)
     for ablation, tag, name in _variants(ablations, tags):
         runs_by_seed = {s: run for s in seeds if (run := runs.get(experiment_name(ablation, s, profile, tag)))}
+        control_name, control_tag = (ablation["name"], untagged) if against == "untagged" else (against, tag)
         control = {s: run for s in seeds if against and against != "base"
-                   and (run := runs.get(experiment_name({"name": against}, s, profile, tag)))}
+                   and (run := runs.get(experiment_name({"name": control_name}, s, profile, control_tag)))}
         for label, shown_as, evaluated_round in _rows(ablation, list(runs_by_seed.values()), kinds):
             by_seed = {s: (run, m) for s, run in runs_by_seed.items()
                        if (m := run["metrics"].get(f"data/r{evaluated_round(run['params'])}/metrics.json"))}
@@ -202,7 +205,11 @@ def tabulate(ablations: list[dict], runs: dict[str, dict], seeds: list[int], pro
             cells += [", ".join(map(str, by_seed)), _mean_std([m["mean_success_rate"] for m in found]),
                       " / ".join(f"{100 * m['mean_success_rate']:.1f}" for m in found),
                       *(_pooled_wilson(found, t) for t in tasks)]
-            if against:
+            own_control = (against == "base" and all(evaluated_round(run["params"]) == 0 for run, _ in by_seed.values())
+                           or (control_name, control_tag) == (ablation["name"], tag))
+            if against and own_control:
+                cells.append("reference")
+            elif against:
                 cells.append(_difference(_pairs(by_seed, control, evaluated_round, against)))
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -303,7 +310,8 @@ def main(argv: list[str] | None = None) -> int:
     snapshot.add_argument("--out", type=Path, required=True, help="JSON with the experiments' params, metrics, outcomes")
     table.add_argument("--rows", choices=("base", "last", "rounds", "conditions", "diagnostics"), action="append",
                        help="only these rows (default: base and last; rounds: every round)")
-    table.add_argument("--against", metavar="NAME", help="paired difference to this experiment's row (or base)")
+    table.add_argument("--against", metavar="NAME", help="paired difference to this experiment's row (base: the row's own base actor; "
+                            "untagged: the same ablation queued without --tag)")
     table.add_argument("--from", dest="source", type=Path, help="a snapshot instead of `dvc exp show`")
     table.add_argument("--write", type=Path, help="write the table into this file's generated block --block")
     table.add_argument("--block", help="the block of --write to replace")
@@ -340,7 +348,8 @@ def main(argv: list[str] | None = None) -> int:
     elif {"conditions", "diagnostics"} & set(kinds):
         parser.error("--rows conditions and --rows diagnostics make tables of their own")
     else:
-        text = tabulate(ablations, runs, args.seeds, args.profile, kinds, tags, args.against)
+        text = tabulate(ablations, runs, args.seeds, args.profile, kinds, tags, args.against,
+                        split_tag(args.split, None))
     print(text)
     if args.write:
         write_block(args.write, args.block, ["python", "scripts/ablations.py", *(argv or sys.argv[1:])], text)

@@ -149,6 +149,14 @@ def test_against_a_control_pairs_the_same_episodes_and_clusters_by_seed():
     (row,) = ablations.tabulate([pave], runs, [0, 1], kinds=("last",), against="base").splitlines()[2:]
     # against its own base: seed 0 d = 1, 1, 0, 0; seed 1 d = 1, 0, 1, 0: mean 0.5, cluster sums 0, 0
     assert row.endswith("| +50.0 ± 0.0 |")
+    # against itself queued without the tag: the bc runs stand in as pave's untagged ones
+    tagged = {"pave-x8-s0": runs["pave-s0"], "pave-x8-s1": runs["pave-s1"], "pave-s0": runs["bc-s0"], "pave-s1": runs["bc-s1"]}
+    (row,) = ablations.tabulate([pave], tagged, [0, 1], kinds=("last",), tags=["x8"], against="untagged").splitlines()[2:]
+    assert row.startswith("| PAVE | pave-x8 (round 1) |") and row.endswith("| +12.5 ± 12.5 (1.0 SE) |")
+    # the control's own row says so, not +0.0 ± 0.0
+    bc = {"name": "bc", "set": [], "rows": {"last": "BC"}}
+    (row,) = ablations.tabulate([bc], runs, [0, 1], kinds=("last",), against="bc").splitlines()[2:]
+    assert row.endswith("| reference |")
 
 
 def test_conditions_and_diagnostics_tables_from_their_metrics():
