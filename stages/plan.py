@@ -35,6 +35,9 @@ RATES_FILE = Path("docs/rates.json")
 COLLECTIONS = {"collect_demo": "demo", "collect": "rollout", "evaluate_base": "evaluation",
                "evaluate_blind": "evaluation", "evaluate": "evaluation", "robustness_base": "evaluation",
                "robustness": "evaluation", "conditions": "evaluation"}
+# the model settings a stage's cost depends on: what encodes, trains and acts (which weights fill
+# the same architecture does not matter)
+COST_MODEL_FIELDS = ("preset", "encoder", "encoder_image_size", "encoder_layers", "patch_size")
 UNITS = {"demo": "expert step", "rollout": "rollout step", "evaluation": "evaluation step",
          "encode": "encoded anchor", "actor": "actor update", "critic": "critic update", "fixed": "stage"}
 
@@ -96,6 +99,7 @@ class Rates:
     per_unit_s: dict[str, float]  # kind -> seconds per unit of work in one process
     episodes: dict[str, dict[str, dict]]  # episode kind -> task -> success_rate, success_length
     cores: int  # of the machine the rates were measured on: simulator workers beyond it add nothing
+    model: dict  # COST_MODEL_FIELDS of the runs measured: rates of another encoder are not these
 
     @classmethod
     def load(cls, path: Path = RATES_FILE) -> Rates | None:
@@ -104,9 +108,15 @@ class Rates:
             return None
         try:
             raw = json.loads(path.read_text())
-            return cls(raw["startup_s"], raw["fixed_s"], raw["per_unit_s"], raw["episodes"], raw["cores"])
+            return cls(raw["startup_s"], raw["fixed_s"], raw["per_unit_s"], raw["episodes"], raw["cores"],
+                       raw["model"])
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise StageError(f"{path}: not a rates file written by `pave-stage rates` ({err})") from None
+
+
+def cost_model(params: Params) -> dict:
+    """The model settings that set what a stage costs (COST_MODEL_FIELDS)."""
+    return {field: getattr(params.model, field) for field in COST_MODEL_FIELDS}
 
 
 def expected_length(measured: dict | None, horizon: int) -> float:
@@ -217,6 +227,10 @@ def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None) -> dict
     """Rates from finished runs (each a data root with its timings.jsonl and artifacts, and the
     params it ran with) on a machine of ``cores`` (this one's)."""
     cores = cores or os.cpu_count() or 1
+    models = {json.dumps(cost_model(params), sort_keys=True) for _, params in runs}
+    if len(models) > 1:  # one line through stages of two encoders would price neither
+        raise StageError(f"the runs were made with different models ({'; '.join(sorted(models))}): "
+                         "measure rates from runs of one model")
     spans = [(root, params, stage, seconds) for root, params in runs
              for stage, seconds in stage_spans(read_timings(root)).items()]
     fixed = [s for _, _, stage, s in spans if _kind(stage) == "fixed" and stage != "report"]
@@ -243,7 +257,7 @@ def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None) -> dict
                                               "success_length": None if row["success_length"] is None
                                               else round(row["success_length"], 1)}
                                 for row in table.iter_rows(named=True)} for kind, table in by_task.items()},
-            "stages_timed": len(spans), "cores": cores}
+            "stages_timed": len(spans), "cores": cores, "model": json.loads(models.pop()) if models else {}}
 
 
 def stages_to_run(repo_dir: Path = Path(".")) -> list[tuple[str, list[str]]]:
@@ -276,6 +290,13 @@ def render_plan(planned: list[tuple[str, list[str]]], params: Params, rates: Rat
     if rates:
         lines.append(f"Estimated total: ~{_duration(total)} on a machine like the one {RATES_FILE} was measured on "
                      f"({rates.cores} CPU cores); the report ends up in data/report/report.md.")
+        differing = {k: v for k, v in cost_model(params).items() if rates.model.get(k) != v}
+        if differing:
+            measured = ", ".join(f"{k}={rates.model.get(k)}" for k in differing)
+            lines.append(f"The rates were measured with model {measured}; this run sets "
+                         f"{', '.join(f'{k}={v}' for k, v in differing.items())}, so the estimates of the stages "
+                         "that encode, train, roll out and evaluate can be far off (`pave-stage rates` after a "
+                         "run of this model re-measures them).")
     else:
         lines.append(f"No estimates: {RATES_FILE} is missing (`pave-stage rates` writes it after a run).")
     return "\n".join(lines)
