@@ -31,14 +31,14 @@ def wilson_interval(successes: int, episodes: int, z: float = Z_95) -> tuple[flo
 @dataclass(frozen=True)
 class PairedDifference:
     mean: float  # mean of a - b over the pairs
-    se: float  # cluster-robust standard error of that mean (nan with a single cluster)
+    se: float  # cluster-robust standard error of that mean, at least the states-paired one (nan: one cluster)
     pairs: int
     clusters: int
 
     @property
     def z(self) -> float:
-        """The difference in standard errors (nan when the error is unknown or 0, where seeds whose
-        differences agree leave only rounding error: no ratio to trust)."""
+        """The difference in standard errors (nan when the error is unknown or 0: every pair differs
+        by the same amount)."""
         return self.mean / self.se if math.isfinite(self.se) and self.se > 1e-9 else float("nan")
 
 
@@ -47,7 +47,10 @@ def paired_difference(a: Mapping[Hashable, float], b: Mapping[Hashable, float],
     """Mean of a[k] - b[k] over the keys both share (e.g. (seed, task, init_state_id) -> success)
     and its standard error clustered by ``cluster_of[k]`` (e.g. the seed): the CR1 estimator
     G / (G - 1) * sum_g (sum_{k in g} (d_k - mean))^2 / n^2. Without ``cluster_of`` every pair is
-    its own cluster, which is the ordinary paired standard error sqrt(sum (d - mean)^2 / (n (n - 1)))."""
+    its own cluster, which is the ordinary paired standard error sqrt(sum (d - mean)^2 / (n (n - 1))).
+    With clusters the error is never below that paired one: from two or three seeds CR1 is itself a
+    noisy estimate, and seeds whose mean differences happen to agree would make it 0, while sharing
+    a seed can only add variance to the episodes' own."""
     if set(a) != set(b):
         raise ValueError(f"paired comparison of different episodes ({len(set(a) ^ set(b))} unmatched keys)")
     keys = sorted(a, key=repr)
@@ -62,4 +65,6 @@ def paired_difference(a: Mapping[Hashable, float], b: Mapping[Hashable, float],
         cluster_sums[cluster] = cluster_sums.get(cluster, 0.0) + diffs[k] - mean
     g = len(cluster_sums)
     se = math.sqrt(g / (g - 1) * sum(s * s for s in cluster_sums.values()) / (n * n)) if g > 1 else float("nan")
+    if cluster_of is not None and g > 1 and n > 1:
+        se = max(se, paired_difference(a, b).se)
     return PairedDifference(mean=mean, se=se, pairs=n, clusters=g)

@@ -147,8 +147,9 @@ def test_against_a_control_pairs_the_same_episodes_and_clusters_by_seed():
     # se = sqrt(2 / 1 * (0.25 + 0.25) / 8^2) = 0.125
     assert row.endswith("| +12.5 ± 12.5 (1.0 SE) |")
     (row,) = ablations.tabulate([pave], runs, [0, 1], kinds=("last",), against="base").splitlines()[2:]
-    # against its own base: seed 0 d = 1, 1, 0, 0; seed 1 d = 1, 0, 1, 0: mean 0.5, cluster sums 0, 0
-    assert row.endswith("| +50.0 ± 0.0 |")
+    # against its own base: seed 0 d = 1, 1, 0, 0; seed 1 d = 1, 0, 1, 0: mean 0.5, cluster sums 0, 0,
+    # so the states-paired error: sqrt(8 x 0.25 / (8 x 7)) = 0.189
+    assert row.endswith("| +50.0 ± 18.9 (2.6 SE) |")
     # against itself queued without the tag: the bc runs stand in as pave's untagged ones
     tagged = {"pave-x8-s0": runs["pave-s0"], "pave-x8-s1": runs["pave-s1"], "pave-s0": runs["bc-s0"], "pave-s1": runs["bc-s1"]}
     (row,) = ablations.tabulate([pave], tagged, [0, 1], kinds=("last",), tags=["x8"], against="untagged").splitlines()[2:]

@@ -39,11 +39,14 @@ def test_paired_difference_clustered_by_seed():
     assert math.isnan(single.se) and math.isnan(single.z)
 
 
-def test_seeds_with_equal_differences_give_no_ratio_of_standard_errors():
-    # two seeds, each 3 states; both seeds' differences are exactly +1/3: the clustered SE is 0 up to
-    # rounding, and the ratio must not be a huge number made of that rounding
+def test_seeds_with_equal_differences_keep_the_states_paired_error():
+    # two seeds, each 3 states; both seeds' differences are exactly +1/3: CR1 is 0 up to rounding, the
+    # states-paired error sqrt(sum (d - 1/3)^2 / (6 x 5)) = sqrt((2 x 4/9 + 4 x 1/9) / 30) is kept
     a = {(s, i): float(i == 0) for s in (0, 1) for i in range(3)}
     b = {k: 0.0 for k in a}
     d = paired_difference(a, b, {k: k[0] for k in a})
-    assert d.mean == pytest.approx(1 / 3) and d.se == pytest.approx(0.0, abs=1e-12)
-    assert math.isnan(d.z)
+    assert d.mean == pytest.approx(1 / 3) and d.se == pytest.approx(math.sqrt(4 / 90)) and d.clusters == 2
+    assert d.z == pytest.approx((1 / 3) / math.sqrt(4 / 90))
+    # every pair differs by the same amount: no error, no ratio
+    same = paired_difference({k: 1.0 for k in a}, b, {k: k[0] for k in a})
+    assert same.se == pytest.approx(0.0, abs=1e-12) and math.isnan(same.z)
