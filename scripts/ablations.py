@@ -166,7 +166,8 @@ def _difference(pairs: list[tuple[int, dict, dict]]) -> str:
 def _header(tasks: list[str], against: str | None) -> list[str]:
     columns = ["row", "experiment", "seeds", "mean % ± sd", "mean % per seed", *(f"{t} % [95% CI]" for t in tasks)]
     if against:
-        columns.append(f"vs {against}: points ± s.e. (seed-clustered)")
+        control = "the same without --tag" if against == "untagged" else against
+        columns.append(f"vs {control}: points ± s.e. (seed-clustered)")
     return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
 
 
@@ -295,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--only", nargs="+", metavar="NAME", help="only these ablations of the set")
         p.add_argument("--tag", nargs="+" if name != "queue" else None,
                        help="a word in every experiment name, for runs under other settings (e.g. rounds3); "
-                            "snapshot and tabulate take several")
+                            "snapshot and tabulate take several ('' for the runs queued without one)")
         p.add_argument("--split", choices=("heldout", "dev"), default="heldout",
                        help="dev: tuning runs, evaluated on the dev states and named NAME-dev-sN")
         if name != "queue":
