@@ -206,8 +206,8 @@ def tabulate(ablations: list[dict], runs: dict[str, dict], seeds: list[int], pro
             cells += [", ".join(map(str, by_seed)), _mean_std([m["mean_success_rate"] for m in found]),
                       " / ".join(f"{100 * m['mean_success_rate']:.1f}" for m in found),
                       *(_pooled_wilson(found, t) for t in tasks)]
-            own_control = (against == "base" and all(evaluated_round(run["params"]) == 0 for run, _ in by_seed.values())
-                           or (control_name, control_tag) == (ablation["name"], tag))
+            own_control = ((control_name, control_tag) == (ablation["name"], tag) or against == "base"
+                           and all(evaluated_round(run["params"]) == 0 for run, _ in by_seed.values()))
             if against and own_control:
                 cells.append("reference")
             elif against:
@@ -311,7 +311,8 @@ def main(argv: list[str] | None = None) -> int:
     snapshot.add_argument("--out", type=Path, required=True, help="JSON with the experiments' params, metrics, outcomes")
     table.add_argument("--rows", choices=("base", "last", "rounds", "conditions", "diagnostics"), action="append",
                        help="only these rows (default: base and last; rounds: every round)")
-    table.add_argument("--against", metavar="NAME", help="paired difference to this experiment's row (base: the row's own base actor; "
+    table.add_argument("--against", metavar="NAME",
+                       help="paired difference to this experiment's row (base: the row's own base actor; "
                             "untagged: the same ablation queued without --tag)")
     table.add_argument("--from", dest="source", type=Path, help="a snapshot instead of `dvc exp show`")
     table.add_argument("--write", type=Path, help="write the table into this file's generated block --block")

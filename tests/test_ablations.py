@@ -151,8 +151,10 @@ def test_against_a_control_pairs_the_same_episodes_and_clusters_by_seed():
     # so the states-paired error: sqrt(8 x 0.25 / (8 x 7)) = 0.189
     assert row.endswith("| +50.0 ± 18.9 (2.6 SE) |")
     # against itself queued without the tag: the bc runs stand in as pave's untagged ones
-    tagged = {"pave-x8-s0": runs["pave-s0"], "pave-x8-s1": runs["pave-s1"], "pave-s0": runs["bc-s0"], "pave-s1": runs["bc-s1"]}
-    (row,) = ablations.tabulate([pave], tagged, [0, 1], kinds=("last",), tags=["x8"], against="untagged").splitlines()[2:]
+    tagged = {"pave-x8-s0": runs["pave-s0"], "pave-x8-s1": runs["pave-s1"],
+              "pave-s0": runs["bc-s0"], "pave-s1": runs["bc-s1"]}
+    (row,) = ablations.tabulate([pave], tagged, [0, 1], kinds=("last",), tags=["x8"],
+                                against="untagged").splitlines()[2:]
     assert row.startswith("| PAVE | pave-x8 (round 1) |") and row.endswith("| +12.5 ± 12.5 (1.0 SE) |")
     # the control's own row says so, not +0.0 ± 0.0
     bc = {"name": "bc", "set": [], "rows": {"last": "BC"}}
