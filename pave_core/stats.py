@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Hashable, Mapping
+from typing import Collection, Hashable, Mapping
 
 Z_95 = 1.959963984540054  # two-sided 95% normal quantile
 
@@ -42,6 +42,12 @@ class PairedDifference:
         return self.mean / self.se if math.isfinite(self.se) and self.se > 1e-9 else float("nan")
 
 
+def _cr1(cluster_sums: Collection[float], n: int) -> float:
+    """CR1 standard error of a mean of n values from their clusters' sums of deviations."""
+    g = len(cluster_sums)
+    return math.sqrt(g / (g - 1) * sum(s * s for s in cluster_sums) / (n * n)) if g > 1 else float("nan")
+
+
 def paired_difference(a: Mapping[Hashable, float], b: Mapping[Hashable, float],
                       cluster_of: Mapping[Hashable, Hashable] | None = None) -> PairedDifference:
     """Mean of a[k] - b[k] over the keys both share (e.g. (seed, task, init_state_id) -> success)
@@ -64,7 +70,7 @@ def paired_difference(a: Mapping[Hashable, float], b: Mapping[Hashable, float],
         cluster = k if cluster_of is None else cluster_of[k]
         cluster_sums[cluster] = cluster_sums.get(cluster, 0.0) + diffs[k] - mean
     g = len(cluster_sums)
-    se = math.sqrt(g / (g - 1) * sum(s * s for s in cluster_sums.values()) / (n * n)) if g > 1 else float("nan")
-    if cluster_of is not None and g > 1 and n > 1:
-        se = max(se, paired_difference(a, b).se)
+    se = _cr1(cluster_sums.values(), n)
+    if cluster_of is not None and g > 1:  # the floor: every pair its own cluster
+        se = max(se, _cr1([d - mean for d in diffs.values()], n))
     return PairedDifference(mean=mean, se=se, pairs=n, clusters=g)
