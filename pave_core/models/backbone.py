@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import torch
-from peft import LoraConfig, get_peft_model
 from torch import Tensor, nn
 from transformers import Qwen2Config, Qwen2Model
 
@@ -36,6 +35,10 @@ class WorldActionBackbone(nn.Module):
             # Frozen, as in the paper: the visual interface to Qwen is fixed and only LoRA adapts.
             self.projector = nn.Linear(visual_dim, cfg.hidden_size).requires_grad_(False)
             qwen = _build_qwen(cfg, load_pretrained)
+        # imported here: peft's import loads transformers' Bloom model (about 4 s), which every
+        # stage that never builds an actor (pool, advantages, relabel, report) would pay
+        from peft import LoraConfig, get_peft_model
+
         lora = LoraConfig(
             r=cfg.lora_rank,
             lora_alpha=cfg.lora_alpha,
