@@ -68,8 +68,9 @@ def experiment_name(ablation: dict, seed: int, profile: str | None = None, tag: 
 
 
 def split_tag(split: str, tag: str | None) -> str | None:
-    """Tuning runs on dev carry "dev" in their names, so no table mistakes them for held-out rows."""
-    return tag if split == "heldout" else "-".join(filter(None, ["dev", tag]))
+    """Tuning runs on dev carry "dev" in their names, so no table mistakes them for held-out rows;
+    an empty tag ('') is no tag."""
+    return (tag or None) if split == "heldout" else "-".join(filter(None, ["dev", tag]))
 
 
 def queue_commands(ablations: list[dict], seeds: list[int], targets: list[str], profile: str | None = None,

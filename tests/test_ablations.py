@@ -156,6 +156,11 @@ def test_against_a_control_pairs_the_same_episodes_and_clusters_by_seed():
     (row,) = ablations.tabulate([pave], tagged, [0, 1], kinds=("last",), tags=["x8"],
                                 against="untagged").splitlines()[2:]
     assert row.startswith("| PAVE | pave-x8 (round 1) |") and row.endswith("| +12.5 ± 12.5 (1.0 SE) |")
+    # `--tag '' x8` on held out: the '' row is the untagged control itself
+    tags = [ablations.split_tag("heldout", tag) for tag in ("", "x8")]
+    untagged_row, _ = ablations.tabulate([pave], tagged, [0, 1], kinds=("last",), tags=tags, against="untagged",
+                                         untagged=ablations.split_tag("heldout", None)).splitlines()[2:]
+    assert untagged_row.startswith("| PAVE | pave (round 1) |") and untagged_row.endswith("| reference |")
     # the control's own row says so, not +0.0 ± 0.0
     bc = {"name": "bc", "set": [], "rows": {"last": "BC"}}
     (row,) = ablations.tabulate([bc], runs, [0, 1], kinds=("last",), against="bc").splitlines()[2:]
