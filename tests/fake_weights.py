@@ -18,6 +18,9 @@ from pave_core.models.config import Dinov2EncoderConfig
 TINY_DINOV2 = Dinov2EncoderConfig(image_size=28, hidden_size=128, num_hidden_layers=2, num_attention_heads=2,
                                   position_image_size=28)
 INPUT_NAME = "input_image"
+# params overrides of the seeded random-init V-JEPA 2 (the CPU default before DINOv2-S), for the
+# tests of the random-init path, which the default no longer takes
+RANDOM_VJEPA2 = ("model.encoder=vjepa2", "model.encoder_weights=null", "model.encoder_layers=null")
 
 
 class _Saliency(nn.Module):

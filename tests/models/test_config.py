@@ -12,6 +12,7 @@ from pave_core.config import ActorParams, compose_params_yaml, parse_params
 from pave_core.models import ActorConfig, WorldActionActor, frozen_encoder
 from pave_core.models.config import actor_config_from_params
 from stages.actor import actor_config
+from tests.fake_weights import RANDOM_VJEPA2
 
 TARGETS = {"local_offset": 31, "fractions": (0.25, 0.5, 0.75, 1.0)}
 
@@ -56,7 +57,7 @@ def test_a_width_that_does_not_split_into_32_channel_heads_is_refused():
 def test_the_actor_stage_passes_the_overrides_from_params(tmp_path):
     params = parse_params(yaml.safe_load(compose_params_yaml(
         Path(__file__).parents[2] / "conf",
-        ["actor.action_expert_layers=5", "actor.lora_rank=16", "model.patch_size=8"])), "composed")
+        [*RANDOM_VJEPA2, "actor.action_expert_layers=5", "actor.lora_rank=16", "model.patch_size=8"])), "composed")
     demos = SimpleNamespace(path=tmp_path, meta={**TARGETS, "encoder": PATCH_8.encoder.model_dump()})
     config = actor_config(params, demos)
     assert config.action_expert.num_layers == 5 and config.backbone.lora_rank == 16
