@@ -21,9 +21,10 @@ import os
 import shutil
 import tempfile
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Protocol, Sequence
+from typing import Callable, Iterator, Protocol, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -212,6 +213,42 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
         raise
 
 
+_KEPT_SIMULATORS: dict[tuple[EnvSpec, str], object] | None = None
+
+
+@contextmanager
+def keep_simulators() -> Iterator[None]:
+    """Collections run in this process inside the block build each (env spec, task) simulator once
+    and share it (2-8 s a build here): several roll-outs of one actor on the same states, like the
+    conditions stage's. An episode's bytes never depend on what its simulator ran before (see the
+    module docstring), so sharing changes no byte. The simulators close when the block ends."""
+    global _KEPT_SIMULATORS
+    if _KEPT_SIMULATORS is not None:  # nested: the outer block owns them
+        yield
+        return
+    _KEPT_SIMULATORS = {}
+    try:
+        yield
+    finally:
+        simulators, _KEPT_SIMULATORS = _KEPT_SIMULATORS, None
+        for env in simulators.values():
+            env.close()
+
+
+def _simulator(env: EnvSpec, task: str):
+    if _KEPT_SIMULATORS is None:
+        return env.build(task)
+    if (env, task) not in _KEPT_SIMULATORS:
+        _KEPT_SIMULATORS[env, task] = env.build(task)
+    return _KEPT_SIMULATORS[env, task]
+
+
+def _release(env) -> None:
+    """Close ``env`` unless a keep_simulators() block owns it."""
+    if not any(env is kept for kept in (_KEPT_SIMULATORS or {}).values()):
+        env.close()
+
+
 class _Worker:
     """Per-process state: one simulator and controller at a time, rebuilt when the task changes."""
 
@@ -225,8 +262,8 @@ class _Worker:
     def __call__(self, job: EpisodeJob) -> EpisodeMeta:
         if job.task != self.task:
             if self.env is not None:
-                self.env.close()
-            self.env = self.settings.env.build(job.task)
+                _release(self.env)
+            self.env = _simulator(self.settings.env, job.task)
             self.controller = self.spec.build(job.task)
             if self.settings.correct_after:
                 self.corrector = _ExpertController(job.task, CORRECTION_POLICY_VERSION, "correction")
@@ -236,7 +273,7 @@ class _Worker:
 
     def close(self) -> None:
         if self.env is not None:
-            self.env.close()
+            _release(self.env)
             self.env, self.task = None, None
 
 

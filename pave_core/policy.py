@@ -9,6 +9,8 @@ running once per chunk; the flow-time conditioning of those steps is computed on
 
 from __future__ import annotations
 
+import functools
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -100,9 +102,19 @@ class PolicySpec:
     action_source = "policy"
 
     def build(self, task: str) -> "PolicyController":
-        return PolicyController(load_policy(self.actor_dir, self.condition, device=self.device,
-                                            precision=self.precision), self.execute_steps,
-                                self.policy_version, self.seed)
+        # the checkpoint file's identity in the key: an actor retrained at the same path is reloaded
+        stat = os.stat(Path(self.actor_dir) / WEIGHTS_FILE)
+        policy = _shared_policy(self.actor_dir, (stat.st_ino, stat.st_mtime_ns, stat.st_size), self.condition,
+                                self.device, self.precision)
+        return PolicyController(policy, self.execute_steps, self.policy_version, self.seed)
+
+
+@functools.lru_cache(maxsize=1)
+def _shared_policy(actor_dir: str, weights_identity: tuple[int, int, int], condition: Condition, device: str,
+                   precision: str) -> Policy:
+    """One loaded policy per worker process for every task it rolls out (1.4-2.5 s a load here):
+    the controllers share it one at a time, and each episode reseeds its generator."""
+    return load_policy(actor_dir, condition, device=device, precision=precision)
 
 
 class PolicyController:

@@ -17,6 +17,7 @@ from pathlib import Path
 import polars as pl
 
 from pave_core.artifacts import open_artifact, sha256_json, write_bytes_atomic
+from pave_core.collect import keep_simulators
 from pave_core.config import config_hash
 from pave_core.episodes.manifest import read_manifest
 from pave_core.evaluation import success_metrics
@@ -64,19 +65,22 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     root = artifact_dir("conditions", round, data_root)
     root.mkdir(parents=True, exist_ok=True)  # dvc tracks the folder even when nothing is rolled out
     metrics, outcomes = {}, {}
-    for condition in CONDITIONS:
-        if condition == ev.condition:
-            states = pl.DataFrame({"task": [j.task for j in jobs], "init_state_id": [j.init_state_id for j in jobs]})
-            manifest = read_manifest(evaluation, ev.split).join(states, on=["task", "init_state_id"], how="semi")
-            source = evaluation
-        else:
-            source = evaluation_rollouts(root / condition, round, actor, params, sha256_json([chash, condition]), jobs,
-                                         stage="conditions", condition=condition, desc=f"condition {condition}")
-            manifest = read_manifest(source, ev.split)
-        if manifest.height != len(jobs):
-            raise StageError(f"{source.path}: holds {manifest.height} of the {len(jobs)} episodes to compare")
-        outcomes[condition] = episode_outcomes(manifest)
-        metrics[condition] = {**success_metrics(manifest), "artifact": source.hash}
+    with keep_simulators():  # the two roll-outs share one simulator per task when run in this process
+        for condition in CONDITIONS:
+            if condition == ev.condition:
+                states = pl.DataFrame({"task": [j.task for j in jobs],
+                                       "init_state_id": [j.init_state_id for j in jobs]})
+                manifest = read_manifest(evaluation, ev.split).join(states, on=["task", "init_state_id"], how="semi")
+                source = evaluation
+            else:
+                source = evaluation_rollouts(root / condition, round, actor, params, sha256_json([chash, condition]),
+                                             jobs, stage="conditions", condition=condition,
+                                             desc=f"condition {condition}")
+                manifest = read_manifest(source, ev.split)
+            if manifest.height != len(jobs):
+                raise StageError(f"{source.path}: holds {manifest.height} of the {len(jobs)} episodes to compare")
+            outcomes[condition] = episode_outcomes(manifest)
+            metrics[condition] = {**success_metrics(manifest), "artifact": source.hash}
     summary = {"split": ev.split, "episodes_per_task": count, "execute_steps": ev.execute_steps,
                "conditions": metrics, **paired_contrasts(outcomes)}
     write_bytes_atomic(data_root / f"r{round}" / CONDITIONS_FILE,

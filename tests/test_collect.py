@@ -10,11 +10,11 @@ import polars as pl
 import pytest
 
 from pave_core.artifacts import open_artifact
-from pave_core.collect import CollectSettings, EpisodeJob, collect_to_artifact, staging_dir
+from pave_core.collect import CollectSettings, EpisodeJob, collect_to_artifact, keep_simulators, staging_dir
 from pave_core.episodes.manifest import MANIFEST_FILE, read_manifest
 from pave_core.episodes.mcap_episode import MissingImagesError, read_episode
 from pave_core.episodes.splits import init_state_ids
-from tests.fakes import FakeControllerSpec, FakeEnvSpec
+from tests.fakes import FakeControllerSpec, FakeEnv, FakeEnvSpec
 
 JOBS = [EpisodeJob(task, state, "demo", 0) for task in ("Lift", "Stack") for state in init_state_ids("demo", 4)]
 
@@ -47,6 +47,23 @@ def test_byte_identical_whatever_the_worker_count(tmp_path):
     two = _collect(tmp_path / "two", workers=2)
     for name in ["ARTIFACT.json", MANIFEST_FILE] + [f"episodes/{j.episode_id}.mcap" for j in JOBS]:
         assert (one / name).read_bytes() == (two / name).read_bytes(), name
+
+
+def test_collections_inside_keep_simulators_build_each_simulator_once_and_change_no_byte(tmp_path, monkeypatch):
+    plain = [_collect(tmp_path / f"plain-{i}") for i in range(2)]
+    built, closed = [], []
+    build, close = FakeEnvSpec.build, FakeEnv.close
+    monkeypatch.setattr(FakeEnvSpec, "build", lambda self, task: built.append(task) or build(self, task))
+    monkeypatch.setattr(FakeEnv, "close", lambda self: closed.append(self) or close(self))
+    with keep_simulators():
+        kept = [_collect(tmp_path / f"kept-{i}") for i in range(2)]
+        assert closed == []
+    assert built == ["Lift", "Stack"] and len(closed) == 2
+    _collect(tmp_path / "after")  # outside the block: built again, closed when done
+    assert built == ["Lift", "Stack"] * 2 and len(closed) == 4
+    for a, b in zip(plain, kept):
+        for name in [MANIFEST_FILE] + [f"episodes/{j.episode_id}.mcap" for j in JOBS]:
+            assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
 def test_without_all_frames_only_the_images_the_controller_reads_are_rendered_and_kept(tmp_path):

@@ -3,7 +3,9 @@
 import numpy as np
 import torch
 
-from pave_core.policy import PolicyController
+from pave_core import policy as policy_module
+from pave_core.models.actor import WEIGHTS_FILE
+from pave_core.policy import PolicyController, PolicySpec
 
 
 class _ChunkPolicy:
@@ -27,3 +29,18 @@ def test_images_are_read_at_each_new_chunk_only():
         actions.append(controller.act(None)[0])
     assert reads == [True, False, False, True, False, False, True]
     assert actions == [1, 1, 1, 2, 2, 2, 3] and policy.calls == 3
+
+
+def test_a_worker_loads_its_policy_once_for_every_task_and_again_for_a_new_checkpoint(tmp_path, monkeypatch):
+    loads = []
+    monkeypatch.setattr(policy_module, "load_policy", lambda *args, **kwargs: loads.append(args) or _ChunkPolicy())
+    policy_module._shared_policy.cache_clear()
+    (tmp_path / WEIGHTS_FILE).write_bytes(b"one")
+    spec = PolicySpec(actor_dir=str(tmp_path), policy_version="p")
+    lift, stack = spec.build("Lift"), spec.build("Stack")
+    assert lift.policy is stack.policy and len(loads) == 1
+    (tmp_path / WEIGHTS_FILE).write_bytes(b"retrained")  # the same path, another checkpoint
+    assert spec.build("Lift").policy is not lift.policy and len(loads) == 2
+    negative = PolicySpec(actor_dir=str(tmp_path), policy_version="p", condition="negative").build("Lift")
+    assert loads[-1] == (str(tmp_path), "negative") and len(loads) == 3 and negative.policy is not lift.policy
+    policy_module._shared_policy.cache_clear()
