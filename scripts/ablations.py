@@ -286,6 +286,18 @@ def _exp_show(commits: int) -> dict[str, dict]:
     return experiments(json.loads(shown))
 
 
+def merged_snapshots(paths: list[Path]) -> dict[str, dict]:
+    """The experiments of several snapshots (made on different commits or machines) as one table's
+    source; a name that two of them record differently is refused."""
+    runs: dict[str, dict] = {}
+    for path in paths:
+        for name, record in json.loads(path.read_text())["experiments"].items():
+            if runs.get(name, record) != record:
+                raise SystemExit(f"{path}: experiment {name} differs from the one of that name in an earlier --from")
+            runs[name] = record
+    return runs
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -315,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
     table.add_argument("--against", metavar="NAME",
                        help="paired difference to this experiment's row (base: the row's own base actor; "
                             "untagged: the same ablation queued without --tag)")
-    table.add_argument("--from", dest="source", type=Path, help="a snapshot instead of `dvc exp show`")
+    table.add_argument("--from", dest="sources", type=Path, nargs="+",
+                       help="snapshots instead of `dvc exp show` (several: their experiments together)")
     table.add_argument("--write", type=Path, help="write the table into this file's generated block --block")
     table.add_argument("--block", help="the block of --write to replace")
     args = parser.parse_args(argv)
@@ -338,8 +351,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if bool(args.write) != bool(args.block):
         parser.error("--write and --block go together")
-    if args.source:
-        runs = json.loads(args.source.read_text())["experiments"]
+    if args.sources:
+        runs = merged_snapshots(args.sources)
     else:
         found = _exp_show(args.commits)
         runs = with_outcomes(found, list(found))

@@ -197,3 +197,15 @@ def test_write_replaces_only_its_block_and_refuses_an_unknown_one(tmp_path):
     assert "| row | experiment |" in text and "old" not in text and text.endswith("\nprose\n")
     with pytest.raises(SystemExit, match="no block 'nope'"):
         ablations.main(argv[:-1] + ["nope"])
+
+
+def test_tabulate_reads_several_snapshots_and_refuses_two_records_of_one_name(tmp_path):
+    runs = _runs(_exp_show())
+    (first, *rest) = sorted(runs)
+    one, two = tmp_path / "one.json", tmp_path / "two.json"
+    one.write_text(json.dumps({"experiments": {first: runs[first]}}))
+    two.write_text(json.dumps({"experiments": {name: runs[name] for name in rest}}))
+    assert ablations.merged_snapshots([one, two]) == runs
+    two.write_text(json.dumps({"experiments": {first: {**runs[first], "metrics": {}}}}))
+    with pytest.raises(SystemExit, match=f"{two}: experiment {first} differs"):
+        ablations.merged_snapshots([one, two])
