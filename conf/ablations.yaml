@@ -78,6 +78,11 @@ extended:
   - name: corrections
     set: [collect_rollouts.correct_after=40]
     rows: {last: "simulated corrections: the expert finishes rollouts stalled for 40 steps"}
+  - name: corrections-15
+    # 40 stalled steps left Lift's expert (about 35 steps from a reset) too little of the 90-step
+    # horizon: on the evolve regime no corrected rollout finished (docs/experiments.md)
+    set: [collect_rollouts.correct_after=15]
+    rows: {last: "simulated corrections: the expert finishes rollouts stalled for 15 steps"}
 # The frozen encoder as an experiment (Table 9; docs/encoders.md): the same stages, only the
 # encoder differs. Chosen on dev (`--split dev`); the blind control is the row to read them against.
 # Every entry names all three encoder settings, so each row stays what it says whatever the default.
