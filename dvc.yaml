@@ -370,6 +370,7 @@ stages:
         - stages/advantages.py
         - stages/common.py
         - pave_core/diagnostics.py
+        - pave_core/stats.py
         - pave_core/labels.py
         - pave_core/values.py
         - pave_core/train
@@ -402,6 +403,7 @@ stages:
         - stages/relabel.py
         - stages/common.py
         - pave_core/diagnostics.py
+        - pave_core/stats.py
         - pave_core/labels.py
         - pave_core/values.py
         - pave_core/pool.py

@@ -9,13 +9,18 @@ cross-fitted (each episode scored by critics that never trained on it):
   there is nothing for a critic to rank (its targets depend on t alone);
 - ``roc_auc`` of the chunk advantage, of V(s_0) and of the positive label against the episode's
   success: 0.5 is chance, 1.0 orders every successful episode's chunks above every failed one's;
-- positives by outcome: how the labels split successful and failed episodes' chunks.
+- positives by outcome: how the labels split successful and failed episodes' chunks;
+- ``condition_use``: whether a trained actor reads its condition at all: how much worse it fits
+  its own labelled chunks when their label is flipped (a label that changes nothing in the fit
+  cannot change an action at test time).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import polars as pl
+
+from pave_core.stats import paired_difference
 
 
 def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float | None:
@@ -93,4 +98,36 @@ def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str]) -> dict[st
         ranked = of.filter(pl.col("label").is_in(["positive", "negative"]))
         result[task] = {"labels_by_outcome": counts, "auc_positive_label": _rounded(roc_auc(
             (ranked["label"] == "positive").to_numpy(), (ranked["outcome"] == "success").to_numpy()))}
+    return result
+
+
+FLIPPED = {"positive": "negative", "negative": "positive"}
+
+
+def condition_use(losses: dict[str, np.ndarray], labels: np.ndarray, strata: np.ndarray,
+                  episodes: np.ndarray) -> dict[str, dict]:
+    """Per stratum (e.g. ``demo/Lift``) and label, from each labelled chunk's flow-matching loss
+    (eq. 3, one value per chunk, same noise and time) under each condition ``losses[c]``: the mean
+    loss under its own label, the flipped one and null, and ``flip_gain``, the mean increase from
+    own to flipped label, with its standard error clustered by episode (chunks of one episode
+    share a state trajectory; none from a single episode) and relative to the own-label loss.
+    0 means the condition is unused; a positive gain, that the actor's actions depend on it where
+    it was trained."""
+    labels, strata, episodes = np.asarray(labels), np.asarray(strata), np.asarray(episodes)
+    result: dict[str, dict] = {}
+    for stratum in sorted(set(strata.tolist())):
+        for label, flipped in FLIPPED.items():
+            rows = np.flatnonzero((strata == stratum) & (labels == label))
+            if len(rows) == 0:
+                continue
+            own, other = losses[label][rows], losses[flipped][rows]
+            gain = paired_difference(dict(enumerate(other)), dict(enumerate(own)),
+                                     dict(enumerate(episodes[rows])))
+            result.setdefault(stratum, {})[label] = {
+                "chunks": len(rows), "episodes": gain.clusters,
+                "loss_own_label": _rounded(float(own.mean())), "loss_flipped_label": _rounded(float(other.mean())),
+                "loss_null": _rounded(float(losses["null"][rows].mean())),
+                "flip_gain": _rounded(gain.mean),
+                "flip_gain_se": _rounded(gain.se) if np.isfinite(gain.se) else None,
+                "flip_gain_relative": _rounded(gain.mean / float(own.mean())) if own.mean() > 0 else None}
     return result

@@ -58,3 +58,32 @@ def test_label_diagnostics_split_positives_by_outcome():
     assert d["labels_by_outcome"] == {"success": {"positive": 1, "negative": 1, "null": 0, "untrained": 1},
                                       "failure": {"positive": 1, "negative": 1, "null": 0, "untrained": 1}}
     assert d["auc_positive_label"] == 0.5  # one positive of each outcome: the labels say nothing
+
+
+def test_condition_use_is_the_episode_clustered_loss_increase_from_own_to_flipped_label():
+    import numpy as np
+
+    from pave_core.diagnostics import condition_use
+
+    # pool: episode a's two chunks positive, episodes b and c one negative chunk each; one demo chunk
+    losses = {"positive": np.array([1.0, 1.0, 3.0, 2.0, 0.5]),
+              "negative": np.array([2.0, 1.0, 2.0, 2.0, 0.7]),
+              "null": np.array([1.5, 1.0, 2.5, 2.0, 0.6])}
+    labels = np.array(["positive", "positive", "negative", "negative", "positive"])
+    strata = np.array(["pool/Lift"] * 4 + ["demo/Lift"])
+    episodes = np.array(["a", "a", "b", "c", "d"])
+    use = condition_use(losses, labels, strata, episodes)
+    assert set(use) == {"pool/Lift", "demo/Lift"}
+    positive = use["pool/Lift"]["positive"]
+    # flipped - own: 2 - 1 = 1 and 1 - 1 = 0: +0.5 on an own loss of 1.0; one episode, so no error
+    assert (positive["chunks"], positive["episodes"]) == (2, 1)
+    assert positive["loss_own_label"] == 1.0 and positive["loss_flipped_label"] == 1.5
+    assert positive["loss_null"] == 1.25 and positive["flip_gain"] == 0.5
+    assert positive["flip_gain_relative"] == 0.5 and positive["flip_gain_se"] is None
+    negative = use["pool/Lift"]["negative"]
+    # own 2.0, 2.0; flipped 3.0, 2.0: +1 and 0, mean 0.5 of 2.0; two episodes: CR1 with cluster
+    # deviations +0.5, -0.5 is sqrt(2 / 1 * 0.5 / 2^2) = 0.5
+    assert negative["flip_gain"] == 0.5 and negative["flip_gain_relative"] == 0.25
+    assert negative["flip_gain_se"] == pytest.approx(0.5) and negative["episodes"] == 2
+    demo = use["demo/Lift"]["positive"]
+    assert demo["flip_gain"] == pytest.approx(0.2) and "negative" not in use["demo/Lift"]

@@ -12,10 +12,11 @@ from pave_core.config import ActorParams, EvolveActorParams, Params, config_hash
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
+from pave_core.models.tokenizer import load_tokenizer, tokenize_prompts
 from pave_core.policy import load_policy
 import pave_core.train.actor
-from pave_core.train.actor import (PREDICTIVE_ONLY, TrainingPart, _chunks, _current_tokens, build_training_set,
-                                   curriculum_weights, make_batch, train_actor)
+from pave_core.train.actor import (PREDICTIVE_ONLY, TrainingPart, _chunks, _current_tokens, _gather_targets,
+                                   build_training_set, condition_losses, curriculum_weights, make_batch, train_actor)
 import stages.actor
 from tests.fakes import FakeEnvSpec
 from tests.test_features import encoded  # noqa: F401  (fixture)
@@ -298,3 +299,28 @@ def test_the_blind_control_differs_from_the_base_actor_in_use_vision_alone():
     assert params.actor.use_vision and not blind.actor.use_vision
     assert blind.model_dump() == {**params.model_dump(), "actor": {**params.actor.model_dump(), "use_vision": False}}
     assert config_hash(blind, stages.actor.READS) != config_hash(params, stages.actor.READS)
+
+
+def test_condition_losses_are_the_training_fm_term_of_each_chunk_under_each_condition(trained):
+    """pave_core.diagnostics.condition_use reads these: chunk i under condition c must be exactly the
+    L_FM that training computes for that chunk, prompt and (noise, tau) draw."""
+    actor_dir, data, _ = trained
+    actor = load_actor(actor_dir).eval()
+    tokenizer = load_tokenizer(actor_dir)
+    rows = np.array([0, 3, 5])
+    losses = condition_losses(actor, data, tokenizer, rows, draws=1, seed=7)
+    generator = torch.Generator().manual_seed(7)
+    noise, tau = torch.randn((1, 3, *data.chunks.shape[1:]), generator=generator), torch.rand((1, 3), generator=generator)
+    for condition in ("positive", "negative", "null"):
+        for k, i in enumerate(rows.tolist()):
+            ids, mask = tokenize_prompts(tokenizer, [data.instructions[i]], [condition])
+            batch = {"current_tokens": data.current[[i]].float(), "prompt_ids": ids, "prompt_mask": mask,
+                     "actions": data.chunks[[i]], "action_mask": data.chunk_mask[[i]].float(),
+                     "proprio": data.proprio[[i]], "noise": noise[0, [k]], "tau": tau[0, [k]]}
+            batch["local_targets"], batch["local_mask"] = _gather_targets(data, data.local_row[[i]])
+            batch["mh_targets"], batch["mh_mask"] = _gather_targets(data, data.mh_rows[[i]])
+            with torch.no_grad():
+                fm = actor.forward_train(batch)["fm"].item()
+            assert losses[condition][k] == pytest.approx(fm, rel=1e-5)
+    assert not np.allclose(losses["positive"], losses["negative"])  # the prompt reaches the velocities
+    assert list(data.groups[:2]) == ["all", "all"] and data.episodes[0].startswith("r0-")

@@ -34,6 +34,14 @@ def flow_matching_loss(pred_velocity: Tensor, target_velocity: Tensor, action_ma
     return (per_step * mask).sum() / (mask.sum() if total is None else total).clamp(min=1.0)
 
 
+def chunk_flow_matching_loss(pred_velocity: Tensor, target_velocity: Tensor, action_mask: Tensor) -> Tensor:
+    """Paper eq. 3 for each chunk on its own, (B,): sum_h m^a ||u_theta - (a - eps)||^2 / sum_h m^a
+    (0 for a chunk without a valid step), so that chunks can be compared one by one."""
+    per_step = (pred_velocity - target_velocity).pow(2).sum(dim=-1)
+    mask = action_mask.to(per_step.dtype)
+    return (per_step * mask).sum(dim=1) / mask.sum(dim=1).clamp(min=1.0)
+
+
 # Per block (shift, scale, gate) x (self-attention, MLP), then the output layer's (shift, scale).
 TimeCondition = tuple[list[tuple[Tensor, ...]], tuple[Tensor, Tensor]]
 

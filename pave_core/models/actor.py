@@ -81,21 +81,25 @@ class WorldActionActor(nn.Module):
                 MultiHorizonPredictor(d_l, hidden, d_v, config.num_horizons) if config.lambda_mh > 0 else None
             )
 
-    def forward_train(self, batch: ActorBatch) -> dict[str, Tensor]:
-        """eq. 12 on one batch; returns the total and its three terms (a skipped term is 0)."""
+    def flow_velocities(self, batch: ActorBatch) -> tuple[Tensor, Tensor, Tensor]:
+        """The action expert's velocity u_theta(x_tau) and eq. 2's target a - eps for each chunk of
+        ``batch``, with the backbone's visual hidden states (what the predictors read)."""
         visual, placeholders = self.backbone(self._visual_input(batch["current_tokens"]), batch["prompt_ids"],
                                              batch["prompt_mask"])
         # Padded steps still enter the DiT's self-attention through x_tau; zeroing them first keeps
         # their content (endpoint replicas, non-finite values) from leaking into valid steps.
-        action_mask = batch["action_mask"]
-        actions = torch.where(action_mask.bool().unsqueeze(-1), batch["actions"], 0.0)
+        actions = torch.where(batch["action_mask"].bool().unsqueeze(-1), batch["actions"], 0.0)
         noise = batch["noise"] if "noise" in batch else torch.randn_like(actions)
         tau = batch["tau"] if "tau" in batch else torch.rand(actions.shape[0], device=actions.device,
                                                              dtype=actions.dtype)
         x_tau, target_velocity = flow_interpolate(actions, noise, tau)
         # Only M_t and q_t condition the action expert; predicted transition targets never do.
-        velocity = self.action_expert(x_tau, tau, placeholders, batch["proprio"])
-        fm = flow_matching_loss(velocity, target_velocity, action_mask, batch.get("action_total"))
+        return self.action_expert(x_tau, tau, placeholders, batch["proprio"]), target_velocity, visual
+
+    def forward_train(self, batch: ActorBatch) -> dict[str, Tensor]:
+        """eq. 12 on one batch; returns the total and its three terms (a skipped term is 0)."""
+        velocity, target_velocity, visual = self.flow_velocities(batch)
+        fm = flow_matching_loss(velocity, target_velocity, batch["action_mask"], batch.get("action_total"))
         zero = fm.new_zeros(())
         local = (
             masked_cosine_loss(self.local_predictor(visual), batch["local_targets"], batch["local_mask"],

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from pave_core.distributed import SINGLE, World, sum_over_ranks
 from pave_core.features import Features, Targets, concat_targets
+from pave_core.models.action_expert import chunk_flow_matching_loss
 from pave_core.models.actor import WEIGHTS_FILE, ActorBatch, WorldActionActor, parameter_counts, save_actor
 from pave_core.models.config import ActorConfig
 from pave_core.models.seeding import ActorSeeds
@@ -58,6 +59,8 @@ class TrainingSet:
     instructions: list[str]  # (F,)
     tasks: np.ndarray  # (F,) task names
     conditions: list[str]  # (F,) positive / negative / null before dropout
+    groups: np.ndarray  # (F,) the TrainingPart group of each anchor (demo, pool)
+    episodes: np.ndarray  # (F,) episode ids
     sample_weight: torch.Tensor  # (F,) relative sampling probability
     normalizer: Normalizer
 
@@ -143,6 +146,7 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
                 "local_row": shift(local_row[keep]), "mh_rows": shift(mh_rows[keep]),
                 "instructions": [i for i, k in zip(frames["instruction"].to_pylist(), keep) if k],
                 "tasks": np.asarray(frames["task"].to_pylist())[keep],
+                "episodes": np.asarray(frames["episode_id"].to_pylist())[keep],
                 "conditions": [c for c in conditions if c is not None], "group": part.group,
                 "share": part.share})
         target_offset += len(part.features.targets)
@@ -169,6 +173,7 @@ def build_training_set(parts: Sequence[TrainingPart], fractions: Sequence[float]
         local_row=torch.from_numpy(cat("local_row")), mh_rows=torch.from_numpy(cat("mh_rows")),
         instructions=[i for p in pieces for i in p["instructions"]], tasks=cat("tasks"),
         conditions=[c for p in pieces for c in p["conditions"]],
+        groups=np.concatenate([[p["group"]] * len(p["tasks"]) for p in pieces]), episodes=cat("episodes"),
         sample_weight=torch.from_numpy(cat("weight") / cat("weight").sum()), normalizer=normalizer)
 
 
@@ -217,6 +222,33 @@ def make_batch(data: TrainingSet, idx: torch.Tensor, tokenizer, config: ActorCon
     if config.lambda_mh > 0:
         batch["mh_targets"], batch["mh_mask"] = _gather_targets(data, data.mh_rows[idx])
     return batch
+
+
+@torch.no_grad()
+def condition_losses(actor: WorldActionActor, data: TrainingSet, tokenizer, rows: np.ndarray, draws: int,
+                     seed: int, batch_size: int = 128) -> dict[str, np.ndarray]:
+    """Each anchor of ``rows``'s flow-matching loss (eq. 3 per chunk, clean E(o_t), averaged over
+    ``draws`` seeded (noise, tau) pairs) under every condition, the same draws for all three, so
+    that their differences are the condition's alone (pave_core.diagnostics.condition_use)."""
+    actor.eval()
+    generator = torch.Generator().manual_seed(seed)
+    shape = (draws, len(rows), *data.chunks.shape[1:])
+    noise, tau = torch.randn(shape, generator=generator), torch.rand((draws, len(rows)), generator=generator)
+    losses = {c: np.zeros(len(rows)) for c in CONDITIONS}
+    for start in range(0, len(rows), batch_size):
+        idx = torch.from_numpy(np.asarray(rows[start:start + batch_size]))
+        span = slice(start, start + len(idx))
+        instructions = [data.instructions[i] for i in idx.tolist()]
+        for condition, loss in losses.items():
+            prompt_ids, prompt_mask = tokenize_prompts(tokenizer, instructions, [condition] * len(idx))
+            for draw in range(draws):
+                batch: ActorBatch = {
+                    "current_tokens": data.current[idx].float(), "prompt_ids": prompt_ids, "prompt_mask": prompt_mask,
+                    "actions": data.chunks[idx], "action_mask": data.chunk_mask[idx].float(),
+                    "proprio": data.proprio[idx], "noise": noise[draw, span], "tau": tau[draw, span]}
+                velocity, target, _ = actor.flow_velocities(batch)
+                loss[span] += chunk_flow_matching_loss(velocity, target, batch["action_mask"]).numpy() / draws
+    return losses
 
 
 def curriculum_weights(data: TrainingSet, tasks: Sequence[str]) -> torch.Tensor:

@@ -10,6 +10,7 @@ from pave_core.models import (
     flow_matching_loss,
     masked_cosine_loss,
 )
+from pave_core.models.action_expert import chunk_flow_matching_loss
 
 
 def test_flow_interpolate_endpoints_and_target():
@@ -34,6 +35,20 @@ def test_flow_matching_loss_sums_dims_and_ignores_masked_steps():
     torch.testing.assert_close(flow_matching_loss(perturbed, target, mask), loss)
     assert flow_matching_loss(pred, target, torch.zeros(2, 20)) == 0
 
+
+
+def test_chunk_flow_matching_loss_is_eq3_per_chunk():
+    pred, target = torch.zeros(3, 20, 7), torch.ones(3, 20, 7)
+    target[1] = 2.0  # ||2||^2 = 28 per step
+    mask = torch.ones(3, 20)
+    mask[1, 10:] = 0
+    mask[2] = 0
+    pred[1, 10:] = 100.0  # masked steps count for nothing
+    torch.testing.assert_close(chunk_flow_matching_loss(pred, target, mask), torch.tensor([7.0, 28.0, 0.0]))
+    # with equal valid steps per chunk, the batch's eq. 3 is the mean of the chunks'
+    full = torch.ones(3, 20)
+    torch.testing.assert_close(chunk_flow_matching_loss(pred, target, full).mean(),
+                               flow_matching_loss(pred, target, full))
 
 @pytest.mark.parametrize("mask_shape", [(3,), (3, 4)])
 def test_masked_cosine_loss_ignores_masked_pairs(mask_shape):

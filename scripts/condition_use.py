@@ -1,0 +1,117 @@
+"""Does a round's actor read its advantage condition? Measured on the chunks it was trained on.
+
+For every labelled (positive or negative) anchor of round R's training set, the round-R actor's
+flow-matching loss (eq. 3 per chunk, the same seeded noise and flow time under all three
+conditions) under its own label, the flipped label and null. If flipping the label leaves the fit
+of the actor's own training chunks unchanged, the condition carries nothing the actions depend on,
+and no test-time condition can move the policy (Table 8's gap closes). The base actor, which never
+saw a rollout label, is measured on the same chunks as the reference.
+
+    dvc exp apply NAME && dvc checkout      # in the workspace: its data/ holds round R's artifacts
+    python scripts/condition_use.py measure --round 1 --name NAME --into docs/data/condition-use.json
+    python scripts/condition_use.py table --from docs/data/condition-use.json --write docs/results.md --block NAME
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pave_core.artifacts import open_artifact
+from pave_core.diagnostics import condition_use
+from pave_core.models.actor import load_actor
+from pave_core.models.tokenizer import load_tokenizer
+from pave_core.normalizer import NORMALIZER_FILE, Normalizer
+from pave_core.train.actor import build_training_set, condition_losses
+from stages.common import DATA_ROOT, artifact_dir
+from stages.evolve import round_inputs, training_parts
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from docblocks import write_block  # noqa: E402
+
+
+def measure(data_root: Path, round: int, draws: int, seed: int) -> dict:
+    demos, base, labels, pool = round_inputs(round, data_root)
+    actor_artifact = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
+    actor = load_actor(actor_artifact.path)
+    # the sampling shares (evolve.demo_share) weight batches, not a chunk's loss: any value serves
+    data = build_training_set(training_parts(demos, labels, pool, demo_share=0.5), actor.config.horizon_fractions,
+                              actor.config.chunk_size, Normalizer.load(base.file(NORMALIZER_FILE)))
+    conditions = np.asarray(data.conditions)
+    rows = np.flatnonzero(np.isin(conditions, ["positive", "negative"]))
+    strata = np.char.add(np.char.add(data.groups[rows].astype(str), "/"), data.tasks[rows].astype(str))
+    result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed}
+    for key, artifact in (("actor", actor_artifact), ("base", base)):
+        losses = condition_losses(load_actor(artifact.path), data, load_tokenizer(artifact.path), rows, draws, seed)
+        result[key] = {"artifact": artifact.hash,
+                       "strata": condition_use(losses, conditions[rows], strata, data.episodes[rows])}
+        print(f"{key} (round {artifact.round}): " + json.dumps(result[key]["strata"]), flush=True)
+    return result
+
+
+def _fmt(value: float | None, digits: int = 3) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
+def table(measured: dict) -> str:
+    lines = ["| experiment | actor | anchors | label | chunks (episodes) | loss, own label | flipped | null "
+             "| flip gain ± s.e. (episode-clustered) | gain / own loss |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, entry in measured.items():
+        for key in ("actor", "base"):
+            who = f"round {entry['round']}" if key == "actor" else "base (reference)"
+            for stratum, by_label in entry[key]["strata"].items():
+                for label, row in by_label.items():
+                    lines.append(
+                        f"| {name} | {who} | {stratum} | {label} | {row['chunks']} ({row['episodes']}) "
+                        f"| {_fmt(row['loss_own_label'])} | {_fmt(row['loss_flipped_label'])} | {_fmt(row['loss_null'])} "
+                        f"| {_fmt(row['flip_gain'], 4)} ± {_fmt(row['flip_gain_se'], 4)} "
+                        f"| {_fmt(None if row['flip_gain_relative'] is None else 100 * row['flip_gain_relative'], 1)}% |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    m = sub.add_parser("measure", help="measure one data root's round and add it to a JSON file")
+    m.add_argument("--round", type=int, required=True)
+    m.add_argument("--name", required=True, help="the entry's name, e.g. the experiment's")
+    m.add_argument("--into", type=Path, required=True, help="JSON file of entries (created, or the entry replaced)")
+    m.add_argument("--draws", type=int, default=2, help="(noise, tau) draws averaged per chunk")
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--threads", type=int, default=1)
+    t = sub.add_parser("table", help="the markdown table of a JSON file's entries")
+    t.add_argument("--from", dest="source", type=Path, required=True)
+    t.add_argument("--write", type=Path, help="write it into this file's generated block (--block)")
+    t.add_argument("--block")
+    args = parser.parse_args(argv)
+    if args.command == "measure":
+        if args.round < 1:
+            parser.error("--round: an evolution round (>= 1); the base actor has no rollout labels")
+        torch.set_num_threads(args.threads)
+        entries = json.loads(args.into.read_text()) if args.into.is_file() else {}
+        entries[args.name] = measure(DATA_ROOT, args.round, args.draws, args.seed)
+        args.into.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.into.with_suffix(".tmp")
+        tmp.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
+        tmp.replace(args.into)  # a killed run leaves the previous file whole
+        return 0
+    body = table(json.loads(args.source.read_text()))
+    if args.write is None:
+        print(body)
+        return 0
+    if not args.block:
+        parser.error("--write needs --block")
+    command = ["python", "scripts/condition_use.py", "table", "--from", str(args.source), "--write", str(args.write),
+               "--block", args.block]
+    write_block(args.write, args.block, command, body)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
