@@ -88,16 +88,24 @@ def queue_commands(ablations: list[dict], seeds: list[int], targets: list[str], 
 
 
 def experiments(exp_show: list[dict]) -> dict[str, dict]:
-    """name -> {"rev", "params": params.yaml values, "metrics": metrics file -> values} of every experiment."""
-    found = {}
+    """name -> {"rev", "params": params.yaml values, "metrics": metrics file -> values} of every experiment
+    that finished. A name queued again after a failed run (on this commit or an older one) is the newest
+    finished run of that name; a failed run's metrics are whatever its workspace held, never read."""
+    found, stamps = {}, {}
     for baseline in exp_show:
         for group in baseline.get("experiments") or []:
             for rev in group["revs"]:
                 data = rev.get("data") or {}
-                if rev.get("name") and data:
-                    found[rev["name"]] = {
-                        "rev": rev.get("rev"), "params": data["params"]["params.yaml"]["data"],
-                        "metrics": {f: m["data"] for f, m in data.get("metrics", {}).items() if "data" in m}}
+                name = rev.get("name")
+                if not name or not data or rev.get("error"):
+                    continue
+                stamp = data.get("timestamp") or ""
+                if name in found and stamps[name] >= stamp:
+                    continue
+                stamps[name] = stamp
+                found[name] = {
+                    "rev": rev.get("rev"), "params": data["params"]["params.yaml"]["data"],
+                    "metrics": {f: m["data"] for f, m in data.get("metrics", {}).items() if "data" in m}}
     return found
 
 

@@ -1,5 +1,6 @@
 """The ablation queue's commands and the table built from a real `dvc exp show --json` (DVC 3.67)."""
 
+import copy
 import importlib.util
 import json
 import sys
@@ -56,6 +57,19 @@ def _with_e_s2_at_round_3(shown):
     data["metrics"]["data/r3/metrics.json"] = data["metrics"].pop("data/r1/metrics.json")
     return shown
 
+
+def test_a_failed_run_or_an_older_one_of_the_same_name_is_never_read():
+    shown = _exp_show()
+    (finished,) = [rev for rev in _revs(shown) if rev.get("name") == "e-s2"]
+    older, failed = copy.deepcopy(finished), copy.deepcopy(finished)
+    older["rev"], older["data"]["timestamp"] = "older", "2000-01-01T00:00:00"
+    failed["rev"], failed["error"] = "failed", {"msg": "Experiment run failed", "type": ""}
+    failed["data"]["timestamp"] = "2100-01-01T00:00:00"
+    # baselines come newest commit first: the re-queued run's, then an older commit's with both
+    group = {"revs": [older, failed]}
+    shown = [*shown, {"rev": "oldcommit", "experiments": [group]}]
+    assert _runs(shown)["e-s2"]["rev"] == finished["rev"]
+    assert "e-s2" not in _runs([{"rev": "c", "experiments": [{"revs": [failed]}]}])
 
 def test_tabulate_means_and_standard_deviations_over_seeds():
     shown = _exp_show()
