@@ -40,7 +40,8 @@ def synthetic_set(config: ActorConfig, anchors: int = 256) -> TrainingSet:
         chunks=torch.randn(anchors, config.chunk_size, 7, generator=g) * valid[..., None], chunk_mask=valid,
         proprio=torch.randn(anchors, 9, generator=g), local_row=torch.randint(-1, anchors, (anchors,), generator=g),
         mh_rows=torch.randint(-1, anchors, (anchors, k), generator=g), instructions=["lift the red cube"] * anchors,
-        tasks=np.array(["Lift"] * anchors), conditions=["positive"] * anchors,
+        tasks=np.array(["Lift"] * anchors), conditions=["positive"] * anchors, groups=np.array(["all"] * anchors),
+        episodes=np.array([f"e{i // 20}" for i in range(anchors)]),
         sample_weight=torch.full((anchors,), 1.0 / anchors),
         normalizer=Normalizer(np.zeros(7), np.ones(7), np.zeros(9), np.ones(9)))
 

@@ -1,4 +1,7 @@
 import dataclasses
+import importlib.util
+import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -324,3 +327,21 @@ def test_condition_losses_are_the_training_fm_term_of_each_chunk_under_each_cond
             assert losses[condition][k] == pytest.approx(fm, rel=1e-5)
     assert not np.allclose(losses["positive"], losses["negative"])  # the prompt reaches the velocities
     assert list(data.groups[:2]) == ["all", "all"] and data.episodes[0].startswith("r0-")
+
+
+def test_the_ddp_benchmarks_synthetic_training_set_builds_batches():
+    """benchmarks/bench_ddp.py builds a TrainingSet by hand; a field added here must reach it."""
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "benchmarks"))  # it imports its neighbour results_file
+    try:
+        spec = importlib.util.spec_from_file_location("bench_ddp", root / "benchmarks" / "bench_ddp.py")
+        bench = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(bench)
+    finally:
+        sys.path.remove(str(root / "benchmarks"))
+    config = ActorConfig.tiny()
+    data = bench.synthetic_set(config, anchors=8)
+    assert len(data.groups) == len(data.episodes) == len(data.conditions) == 8
+    batch = make_batch(data, torch.arange(4), pave_core.train.actor.make_tokenizer(config), config,
+                       torch.Generator().manual_seed(0), label_dropout=0.0)
+    assert batch["actions"].shape == (4, config.chunk_size, 7)
