@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pave_core.artifacts import open_artifact
+from pave_core.artifacts import ArtifactError, open_artifact
 from pave_core.diagnostics import condition_use
 from pave_core.models.actor import load_actor
 from pave_core.models.tokenizer import load_tokenizer
 from pave_core.normalizer import NORMALIZER_FILE, Normalizer
 from pave_core.train.actor import build_training_set, condition_losses
-from stages.common import DATA_ROOT, artifact_dir
+from stages.common import DATA_ROOT, StageError, artifact_dir
 from stages.evolve import round_inputs, training_parts
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -38,6 +38,8 @@ from docblocks import write_block  # noqa: E402
 def measure(data_root: Path, round: int, draws: int, seed: int) -> dict:
     demos, base, labels, pool = round_inputs(round, data_root)
     actor_artifact = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
+    if labels.hash not in {record["hash"] for record in actor_artifact.meta["inputs"]}:
+        raise StageError(f"{actor_artifact.path}: trained on other labels than {labels.path} holds now")
     actor = load_actor(actor_artifact.path)
     # the sampling shares (evolve.demo_share) weight batches, not a chunk's loss: any value serves
     data = build_training_set(training_parts(demos, labels, pool, demo_share=0.5), actor.config.horizon_fractions,
@@ -47,7 +49,8 @@ def measure(data_root: Path, round: int, draws: int, seed: int) -> dict:
     strata = np.char.add(np.char.add(data.groups[rows].astype(str), "/"), data.tasks[rows].astype(str))
     result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed}
     for key, artifact in (("actor", actor_artifact), ("base", base)):
-        losses = condition_losses(load_actor(artifact.path), data, load_tokenizer(artifact.path), rows, draws, seed)
+        model = actor if artifact is actor_artifact else load_actor(artifact.path)
+        losses = condition_losses(model, data, load_tokenizer(artifact.path), rows, draws, seed)
         result[key] = {"artifact": artifact.hash,
                        "strata": condition_use(losses, conditions[rows], strata, data.episodes[rows])}
         print(f"{key} (round {artifact.round}): " + json.dumps(result[key]["strata"]), flush=True)
@@ -95,7 +98,11 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--round: an evolution round (>= 1); the base actor has no rollout labels")
         torch.set_num_threads(args.threads)
         entries = json.loads(args.into.read_text()) if args.into.is_file() else {}
-        entries[args.name] = measure(DATA_ROOT, args.round, args.draws, args.seed)
+        try:
+            entries[args.name] = measure(DATA_ROOT, args.round, args.draws, args.seed)
+        except (ArtifactError, StageError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 1
         args.into.parent.mkdir(parents=True, exist_ok=True)
         tmp = args.into.with_suffix(".tmp")
         tmp.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
