@@ -20,6 +20,13 @@ def flow_interpolate(actions: Tensor, noise: Tensor, tau: Tensor) -> tuple[Tenso
     return (1.0 - t) * noise + t * actions, actions - noise
 
 
+def _masked_step_errors(pred_velocity: Tensor, target_velocity: Tensor, action_mask: Tensor) -> tuple[Tensor, Tensor]:
+    """m^a * ||u_theta - (a - eps)||_2^2 per step (B, H), the 7 action dims summed, and the float mask."""
+    per_step = (pred_velocity - target_velocity).pow(2).sum(dim=-1)
+    mask = action_mask.to(per_step.dtype)
+    return per_step * mask, mask
+
+
 def flow_matching_loss(pred_velocity: Tensor, target_velocity: Tensor, action_mask: Tensor,
                        total: Tensor | None = None) -> Tensor:
     """Paper eq. 3: sum(m^a * ||u_theta - (a - eps)||_2^2) / sum(m^a).
@@ -29,17 +36,15 @@ def flow_matching_loss(pred_velocity: Tensor, target_velocity: Tensor, action_ma
     (B, H). A batch with no valid step gives 0 rather than NaN. ``total`` replaces sum(m^a) when
     this batch is a data-parallel shard of a global one (the global batch's sum).
     """
-    per_step = (pred_velocity - target_velocity).pow(2).sum(dim=-1)
-    mask = action_mask.to(per_step.dtype)
-    return (per_step * mask).sum() / (mask.sum() if total is None else total).clamp(min=1.0)
+    errors, mask = _masked_step_errors(pred_velocity, target_velocity, action_mask)
+    return errors.sum() / (mask.sum() if total is None else total).clamp(min=1.0)
 
 
 def chunk_flow_matching_loss(pred_velocity: Tensor, target_velocity: Tensor, action_mask: Tensor) -> Tensor:
     """Paper eq. 3 for each chunk on its own, (B,): sum_h m^a ||u_theta - (a - eps)||^2 / sum_h m^a
     (0 for a chunk without a valid step), so that chunks can be compared one by one."""
-    per_step = (pred_velocity - target_velocity).pow(2).sum(dim=-1)
-    mask = action_mask.to(per_step.dtype)
-    return (per_step * mask).sum(dim=1) / mask.sum(dim=1).clamp(min=1.0)
+    errors, mask = _masked_step_errors(pred_velocity, target_velocity, action_mask)
+    return errors.sum(dim=1) / mask.sum(dim=1).clamp(min=1.0)
 
 
 # Per block (shift, scale, gate) x (self-attention, MLP), then the output layer's (shift, scale).

@@ -239,13 +239,13 @@ def condition_losses(actor: WorldActionActor, data: TrainingSet, tokenizer, rows
         idx = torch.from_numpy(np.asarray(rows[start:start + batch_size]))
         span = slice(start, start + len(idx))
         instructions = [data.instructions[i] for i in idx.tolist()]
+        chunk = {"current_tokens": data.current[idx].float(), "actions": data.chunks[idx],
+                 "action_mask": data.chunk_mask[idx].float(), "proprio": data.proprio[idx]}
         for condition, loss in losses.items():
             prompt_ids, prompt_mask = tokenize_prompts(tokenizer, instructions, [condition] * len(idx))
             for draw in range(draws):
-                batch: ActorBatch = {
-                    "current_tokens": data.current[idx].float(), "prompt_ids": prompt_ids, "prompt_mask": prompt_mask,
-                    "actions": data.chunks[idx], "action_mask": data.chunk_mask[idx].float(),
-                    "proprio": data.proprio[idx], "noise": noise[draw, span], "tau": tau[draw, span]}
+                batch: ActorBatch = {**chunk, "prompt_ids": prompt_ids, "prompt_mask": prompt_mask,
+                                     "noise": noise[draw, span], "tau": tau[draw, span]}
                 velocity, target, _ = actor.flow_velocities(batch)
                 loss[span] += chunk_flow_matching_loss(velocity, target, batch["action_mask"]).numpy() / draws
     return losses
