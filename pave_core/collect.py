@@ -1,6 +1,6 @@
 """Parallel, resumable episode collection into a collection artifact (episodes + manifest).
 
-Episodes are independent jobs (task, init_state_id): a job's bytes depend only on the job, the
+Episodes are independent jobs (task, init_state_id, attempt): a job's bytes depend only on the job, the
 controller and the params, never on which worker ran it or in what order, so any number of
 workers gives byte-identical artifacts. Finished episodes land in a staging directory next to the
 destination (outside any DVC output, which DVC deletes before a rerun); a rerun after a kill
@@ -32,6 +32,7 @@ from tqdm import tqdm
 from pave_core.artifacts import Artifact, ArtifactWriter, sha256_file, sha256_json, write_bytes_atomic
 from pave_core.episodes.manifest import MANIFEST_FILE, manifest_row, write_manifest
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, EpisodeMeta, EpisodeWriter, read_episode
+from pave_core.episodes.splits import SPLIT_BLOCK, SPLITS
 from pave_core.ray_backend import RayBackend, TaskLost, ray_map
 from pave_core.sim.env import make_env
 from pave_core.sim.experts import make_expert
@@ -39,18 +40,30 @@ from pave_core.sim.tasks import get_task
 
 EPISODES_DIR = "episodes"
 CORRECTION_POLICY_VERSION = "expert"  # the scripted expert that corrects stalled rollouts
+# Past every split's ids: attempt k > 0 of a state seeds its controller with an id no state has.
+_ATTEMPT_SEED_STRIDE = len(SPLITS) * SPLIT_BLOCK
 
 
 @dataclass(frozen=True)
 class EpisodeJob:
+    """One episode: ``task`` from initial state ``init_state_id``; ``attempt`` numbers the rollouts
+    of one state (the same start, each with its own controller noise)."""
     task: str
     init_state_id: int
     split: str
     round: int
+    attempt: int = 0
 
     @property
     def episode_id(self) -> str:
-        return f"r{self.round}-{self.task}-{self.init_state_id:07d}"
+        suffix = f"-a{self.attempt}" if self.attempt else ""  # attempt 0 keeps the one-attempt ids
+        return f"r{self.round}-{self.task}-{self.init_state_id:07d}{suffix}"
+
+    @property
+    def episode_seed(self) -> int:
+        """What the controller reseeds from: the state's id for attempt 0, so one-attempt
+        collections keep their bytes, and an id of no state for the later attempts."""
+        return self.init_state_id + self.attempt * _ATTEMPT_SEED_STRIDE
 
 
 class Controller(Protocol):
@@ -166,7 +179,7 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
     try:
         try:
             observation = env.reset(job.init_state_id)
-            controller.reset(observation, job.init_state_id, env.instruction)
+            controller.reset(observation, job.episode_seed, env.instruction)
             watch = (StallWatch(settings.correct_after, settings.correct_min_progress, env.progress())
                      if corrector is not None and settings.correct_after else None)
         except Exception:
@@ -199,7 +212,7 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
                 break
             if stalled:  # the expert finishes from here: a new provenance segment
                 acting = corrector
-                acting.reset(observation, job.init_state_id, env.instruction)
+                acting.reset(observation, job.episode_seed, env.instruction)
         meta = EpisodeMeta(
             episode_id=job.episode_id, task=job.task, instruction=env.instruction,
             init_state_id=job.init_state_id, split=job.split, round=job.round,
@@ -368,7 +381,7 @@ def collect(
     """Collect every job not already finished in ``staging`` in ``workers`` local processes, or as
     Ray tasks (``backend``); returns the metas of all jobs. The progress bar (``desc``) counts
     episodes and shows successes, simulator steps/s and its ETA."""
-    jobs = sorted(jobs, key=lambda j: (j.task, j.init_state_id))  # a worker stays on one task
+    jobs = sorted(jobs, key=lambda j: (j.task, j.init_state_id, j.attempt))  # a worker stays on one task
     done: dict[str, EpisodeMeta] = {}
     for job in jobs:
         meta = _finished_episode(staging / EPISODES_DIR / f"{job.episode_id}.mcap", job, settings.config_hash,

@@ -132,6 +132,17 @@ class CollectRolloutsParams(_Section):
         "it; its steps are `correction` segments, labelled positive. 0 = off."))
     correct_min_progress: float = Field(default=0.02, gt=0.0, description=(
         "Rise of the shaped reward over its best so far that counts as progress for correct_after."))
+    attempts_per_state: int = Field(default=1, ge=1, description=(
+        "Rollouts from each initial state, each with its own sampling noise; episodes_per_task of them "
+        "in all, from episodes_per_task / attempts_per_state states. Above 1, chunks from one start carry "
+        "both outcomes, so only the advantage label tells them apart. 1 = a fresh state per rollout."))
+
+    @model_validator(mode="after")
+    def _attempts_divide_the_episodes(self) -> "CollectRolloutsParams":
+        if self.episodes_per_task % self.attempts_per_state:
+            raise ValueError(f"episodes_per_task ({self.episodes_per_task}) must be a multiple of "
+                             f"attempts_per_state ({self.attempts_per_state})")
+        return self
 
 
 class CriticParams(_Section):

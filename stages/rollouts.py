@@ -1,7 +1,7 @@
 """collect (round r >= 1): rollouts of round r-1's actor, positive condition, on fresh initial
-states of the evolution split, into data/r<r>/rollouts (episodes/*.mcap + manifest.parquet); with
-collect_rollouts.correct_after, a stalled rollout is finished by the scripted expert (correction
-steps)."""
+states of the evolution split (collect_rollouts.attempts_per_state rollouts from each), into
+data/r<r>/rollouts (episodes/*.mcap + manifest.parquet); with collect_rollouts.correct_after, a
+stalled rollout is finished by the scripted expert (correction steps)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from pathlib import Path
 
 from pave_core.artifacts import open_artifact
 from pave_core.collect import EpisodeJob, collect_to_artifact
+from pave_core.config import CollectRolloutsParams
 from pave_core.episodes.splits import init_state_ids
 from pave_core.policy import PolicySpec
 from stages.collect import rollout_backend, settings_for
@@ -16,6 +17,15 @@ from stages.common import (DATA_ROOT, artifact_dir, existing_output, runtime_lin
                            stage_runtime)
 
 READS = ("sim", "collect_rollouts", "runtime", "cluster")
+
+
+def rollout_jobs(tasks: list[str], round: int, rollouts: CollectRolloutsParams) -> list[EpisodeJob]:
+    """Round r's episodes: attempts_per_state from each state of the r-th block of evolution
+    initial states, so rounds never repeat a state."""
+    states = rollouts.episodes_per_task // rollouts.attempts_per_state
+    return [EpisodeJob(task, state, "evolution", round, attempt)
+            for task in tasks for state in init_state_ids("evolution", states, (round - 1) * states)
+            for attempt in range(rollouts.attempts_per_state)]
 
 
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
@@ -26,10 +36,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         return dest
     rollouts, sim = params.collect_rollouts, params.sim
     actor.verify()  # workers load the checkpoint by path: check every byte first
-    # round r takes the r-th block of evolution initial states, so rounds never repeat a state
-    offset = (round - 1) * rollouts.episodes_per_task
-    jobs = [EpisodeJob(task, state, "evolution", round)
-            for task in sim.tasks for state in init_state_ids("evolution", rollouts.episodes_per_task, offset)]
+    jobs = rollout_jobs(sim.tasks, round, rollouts)
     spec = PolicySpec(actor_dir=str(actor.path), policy_version=actor.meta["policy_version"],
                       execute_steps=rollouts.execute_steps, condition="positive", seed=rollouts.seed,
                       device=params.runtime.device, precision=params.runtime.precision)

@@ -76,17 +76,20 @@ class FakeEnvSpec:
 
 
 class FakeController:
-    def __init__(self, action_source: str = "expert", policy_version: str = "fake-expert") -> None:
-        self.action_source, self.policy_version = action_source, policy_version
+    def __init__(self, action_source: str = "expert", policy_version: str = "fake-expert",
+                 seeded: bool = False) -> None:
+        self.action_source, self.policy_version, self.seeded = action_source, policy_version, seeded
 
     def reset(self, observation, episode_seed: int, instruction: str) -> None:
         self.t = 0
+        # seeded: a stochastic policy's noise, drawn from the episode seed it is reset with
+        self.noise = np.random.default_rng(episode_seed).normal(0, 0.1, 7).astype(np.float32) if self.seeded else 0
 
     def act(self, observation) -> np.ndarray:
         if self.reads_images_next():
             assert observation.agentview is not None and observation.wrist is not None
         self.t += 1
-        return np.tanh(np.arange(7, dtype=np.float32) * 0.1 * self.t)
+        return np.tanh(np.arange(7, dtype=np.float32) * 0.1 * self.t + self.noise)
 
     def reads_images_next(self) -> bool:
         return self.t % 3 == 0  # like a policy replanning every 3 steps
@@ -96,6 +99,7 @@ class FakeController:
 class FakeControllerSpec:
     policy_version: str = "fake-expert"
     action_source: str = "expert"
+    seeded: bool = False
 
     def build(self, task: str) -> FakeController:
-        return FakeController(self.action_source, self.policy_version)
+        return FakeController(self.action_source, self.policy_version, self.seeded)

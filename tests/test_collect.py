@@ -164,3 +164,22 @@ def test_a_stalled_rollout_is_finished_by_the_scripted_expert_as_correction_step
     off = collect_to_artifact(tmp_path / "off", jobs, FakeControllerSpec("fake-policy", "policy"), _settings(env),
                               workers=1, stage="collect", round=1)
     assert set(read_episode(off / f"episodes/{jobs[1].episode_id}.mcap").action_source) == {"policy"}
+
+
+def test_attempts_from_one_state_share_its_start_and_draw_their_own_noise(tmp_path):
+    """Repeated attempts (collect_rollouts.attempts_per_state): the same initial observation, an
+    episode id and controller seed each; attempt 0 keeps a one-attempt collection's id and bytes."""
+    state = init_state_ids("evolution", 1)[0]
+    jobs = [EpisodeJob("Lift", state, "evolution", 1, attempt) for attempt in range(3)]
+    spec = FakeControllerSpec("fake-policy", "policy", seeded=True)
+    dest = collect_to_artifact(tmp_path / "attempts", jobs, spec, _settings(), workers=1, stage="collect", round=1)
+    episodes = [read_episode(dest / f"episodes/{job.episode_id}.mcap") for job in jobs]
+    assert [job.episode_id for job in jobs] == [f"r1-Lift-{state:07d}", f"r1-Lift-{state:07d}-a1",
+                                                f"r1-Lift-{state:07d}-a2"]
+    assert len({job.episode_seed for job in jobs} | set(init_state_ids("evolution", 1000))) == 1002
+    assert all(np.array_equal(e.proprio[0], episodes[0].proprio[0]) for e in episodes)
+    assert len({e.actions[0].tobytes() for e in episodes}) == 3
+    one = collect_to_artifact(tmp_path / "one", [EpisodeJob("Lift", state, "evolution", 1)], spec, _settings(),
+                              workers=1, stage="collect", round=1)
+    name = f"episodes/{jobs[0].episode_id}.mcap"
+    assert (one / name).read_bytes() == (dest / name).read_bytes()

@@ -2,6 +2,7 @@ import pytest
 import yaml
 
 from pave_core.config import ConfigError, config_hash, load_params, parse_params
+from pave_core.episodes.splits import init_state_ids
 
 
 def _error(raw):
@@ -122,3 +123,16 @@ def test_simulated_corrections_need_a_shaped_reward():
     assert parse_params(libero).collect_rollouts.correct_after == 0
     assert "collect_rollouts.correct_after: LIBERO tasks ['libero_object.0'] have no shaped reward" in _error(
         {**libero, "collect_rollouts": {"correct_after": 40}})
+
+
+def test_attempts_per_state_must_divide_the_rollouts():
+    from stages.rollouts import rollout_jobs
+    params = parse_params({"collect_rollouts": {"episodes_per_task": 8, "attempts_per_state": 4}}, "params.yaml")
+    jobs = rollout_jobs(["Lift"], 2, params.collect_rollouts)
+    states = init_state_ids("evolution", 2, 2)  # round 2 takes the second block of 2 states
+    assert [(j.init_state_id, j.attempt) for j in jobs] == [(s, a) for s in states for a in range(4)]
+    default = parse_params({}, "params.yaml").collect_rollouts
+    assert [(j.init_state_id, j.attempt) for j in rollout_jobs(["Lift"], 1, default)] == \
+        [(s, 0) for s in init_state_ids("evolution", 16)]
+    assert "params.yaml: collect_rollouts: episodes_per_task (6) must be a multiple of attempts_per_state (4)" in \
+        _error({"collect_rollouts": {"episodes_per_task": 6, "attempts_per_state": 4}})
