@@ -452,6 +452,8 @@ stages:
         - pave_core/runtime.py
         - pave_core/distributed.py
         - pave_core/episodes
+        - pave_core/diagnostics.py
+        - pave_core/stats.py
       params:
         - model
         - actor
@@ -459,6 +461,9 @@ stages:
         - runtime
       outs:
         - data/r${key}/actor
+      metrics:
+        - data/r${key}/condition_use.json:
+            cache: false
 
   evaluate:
     foreach: ${round_ids}
@@ -593,6 +598,7 @@ stages:
       - data/r${rounds}/success.json
       - data/r${rounds}/diagnostics.json
       - data/r${rounds}/conditions.json
+      - data/r${rounds}/condition_use.json
       - data/blind/eval
       - data/blind/metrics.json
       - stages/report.py
@@ -604,6 +610,7 @@ stages:
       - stages/common.py
       - pave_core/report.py
       - pave_core/stats.py
+      - pave_core/diagnostics.py
       - pave_core/efficiency.py
       - pave_core/evaluation.py
       - pave_core/media.py

@@ -22,6 +22,8 @@ import polars as pl
 
 from pave_core.stats import paired_difference
 
+CONDITION_USE_FILE = "condition_use.json"  # data/r<R>/: condition_use of the round's actor and the base
+
 
 def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float | None:
     """Area under the ROC curve of ``scores`` for the binary ``positive``: the probability that a

@@ -33,6 +33,7 @@ class RoundResults:
     labels: pl.DataFrame | None = None  # labels.parquet (rounds >= 1)
     diagnostics: dict | None = None  # data/r<R>/diagnostics.json (rounds >= 1)
     conditions: dict | None = None  # data/r<R>/conditions.json (rounds >= 1)
+    condition_use: dict | None = None  # data/r<R>/condition_use.json (rounds >= 1)
     media: list[str] = field(default_factory=list)  # GIF paths relative to the report
 
 
@@ -154,6 +155,28 @@ def conditions_table(rounds: list[RoundResults]) -> str:
                    "positive − negative (points ± s.e.)", "states per task"], rows)
 
 
+def _maybe(value: float | None, spec: str) -> str:
+    return "—" if value is None else format(value, spec)
+
+
+def condition_use_table(rounds: list[RoundResults]) -> str:
+    """Per round, stratum and label: the flip gain of the round's actor and of the base actor."""
+    rows = []
+    for r in rounds:
+        if r.condition_use is None:
+            continue
+        base = r.condition_use["base"]["strata"]
+        for stratum, by_label in sorted(r.condition_use["actor"]["strata"].items()):
+            for label, row in sorted(by_label.items()):
+                gain = lambda u: ("—" if u["flip_gain"] is None else  # noqa: E731
+                                  f"{u['flip_gain']:+.4f} ± {_maybe(u['flip_gain_se'], '.4f')} "
+                                  f"({_maybe(u['flip_gain_relative'], '+.1%')})")
+                rows.append([str(r.round), stratum, label, f"{row['chunks']} ({row['episodes']})",
+                             f"{row['loss_own_label']:.3f}", gain(row), gain(base[stratum][label])])
+    return _table(["round", "anchors", "label", "chunks (episodes)", "loss, own label",
+                   "flip gain ± s.e. (relative)", "base actor's flip gain"], rows)
+
+
 def loss_table(rounds: list[RoundResults]) -> str:
     rows = []
     for r in rounds:
@@ -266,6 +289,16 @@ chunks' advantage (in-sample: the critic scoring its own training pool; cross-fi
 critics that never saw it), of V(s_0) and of the positive label. 0.5 is chance.
 
 {diagnostics_table(rounds)}
+
+## Does the actor read its condition? (training chunks)
+
+On every labelled chunk the round's actor trained on: its flow-matching loss (eq. 3, the same noise
+and flow time under every condition) under the chunk's own label, and the flip gain, the rise in
+that loss when the label is flipped (± its standard error, clustered by episode). The base actor,
+which never saw a rollout label, is the reference: a flip gain no larger than the base's means the
+condition tells the actor nothing about those chunks, and no test-time condition can move it.
+
+{condition_use_table(rounds)}
 
 ## Critic calibration
 

@@ -7,6 +7,9 @@ of the actor's own training chunks unchanged, the condition carries nothing the 
 and no test-time condition can move the policy (Table 8's gap closes). The base actor, which never
 saw a rollout label, is measured on the same chunks as the reference.
 
+The actor stage writes the same measurement into data/r<R>/condition_use.json every round;
+`measure` runs it on a checked-out experiment made before it did, into one JSON file of entries:
+
     dvc exp apply NAME && dvc checkout      # in the workspace: its data/ holds round R's artifacts
     python scripts/condition_use.py measure --round 1 --name NAME --into docs/data/condition-use.json
     python scripts/condition_use.py table --from docs/data/condition-use.json --write docs/results.md --block NAME
@@ -19,42 +22,14 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from pave_core.artifacts import ArtifactError, open_artifact
-from pave_core.diagnostics import condition_use
-from pave_core.models.actor import load_actor
-from pave_core.models.tokenizer import load_tokenizer
-from pave_core.normalizer import NORMALIZER_FILE, Normalizer
-from pave_core.train.actor import build_training_set, condition_losses
-from stages.common import DATA_ROOT, StageError, artifact_dir
-from stages.evolve import round_inputs, training_parts
+from pave_core.artifacts import ArtifactError
+from stages.common import DATA_ROOT, StageError
+from stages.evolve import measure_condition_use
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from docblocks import write_block  # noqa: E402
-
-
-def measure(data_root: Path, round: int, draws: int, seed: int) -> dict:
-    demos, base, labels, pool = round_inputs(round, data_root)
-    actor_artifact = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
-    if labels.hash not in {record["hash"] for record in actor_artifact.meta["inputs"]}:
-        raise StageError(f"{actor_artifact.path}: trained on other labels than {labels.path} holds now")
-    actor = load_actor(actor_artifact.path)
-    # the sampling shares (evolve.demo_share) weight batches, not a chunk's loss: any value serves
-    data = build_training_set(training_parts(demos, labels, pool, demo_share=0.5), actor.config.horizon_fractions,
-                              actor.config.chunk_size, Normalizer.load(base.file(NORMALIZER_FILE)))
-    conditions = np.asarray(data.conditions)
-    rows = np.flatnonzero(np.isin(conditions, ["positive", "negative"]))
-    strata = np.char.add(np.char.add(data.groups[rows].astype(str), "/"), data.tasks[rows].astype(str))
-    result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed}
-    for key, artifact in (("actor", actor_artifact), ("base", base)):
-        model = actor if artifact is actor_artifact else load_actor(artifact.path)
-        losses = condition_losses(model, data, load_tokenizer(artifact.path), rows, draws, seed)
-        result[key] = {"artifact": artifact.hash,
-                       "strata": condition_use(losses, conditions[rows], strata, data.episodes[rows])}
-        print(f"{key} (round {artifact.round}): " + json.dumps(result[key]["strata"]), flush=True)
-    return result
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -99,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
         entries = json.loads(args.into.read_text()) if args.into.is_file() else {}
         try:
-            entries[args.name] = measure(DATA_ROOT, args.round, args.draws, args.seed)
+            entries[args.name] = measure_condition_use(args.round, DATA_ROOT, args.draws, args.seed)
         except (ArtifactError, StageError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 1

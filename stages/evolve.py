@@ -2,24 +2,38 @@
 demonstrations plus the labelled pool D_<=r, sampled demo_share : 1 - demo_share (paper 3:1,
 eq. 19), each labelled condition dropped to null with probability label_dropout (data/r<r>/actor).
 A pooled anchor without a label (its chunk ineligible, or filtered out by a control) still trains
-the predictive losses on its valid pairs; only its actions are masked."""
+the predictive losses on its valid pairs; only its actions are masked.
+
+Then data/r<r>/condition_use.json: does the new actor read its condition? On every labelled chunk
+it trained on, its flow-matching loss under the chunk's own label, the flipped one and null (the
+same noise and flow time under all three), per stratum (demo or pool, task) and label, with the
+base actor, which never saw a rollout label, measured on the same chunks as the reference. A flip
+gain near zero means no test-time condition can move the policy (Table 8's gap closes)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 
-from pave_core.artifacts import Artifact, open_artifact
+from pave_core.artifacts import Artifact, open_artifact, write_bytes_atomic
+from pave_core.diagnostics import CONDITION_USE_FILE, condition_use
+from pave_core.distributed import current_world
 from pave_core.features import load_features
 from pave_core.labels import LABELS_FILE
+from pave_core.models.actor import load_actor
+from pave_core.models.tokenizer import load_tokenizer
 from pave_core.normalizer import NORMALIZER_FILE, Normalizer
 from pave_core.pool import pool_members
-from pave_core.train.actor import PREDICTIVE_ONLY, TrainingPart
+from pave_core.train.actor import PREDICTIVE_ONLY, TrainingPart, build_training_set, condition_losses
 from stages.actor import actor_config, train_into
-from stages.common import DATA_ROOT, artifact_dir, existing_output, require_made_from, run_in_ranks, stage_params
+from stages.common import (DATA_ROOT, StageError, artifact_dir, existing_output, require_made_from, run_in_ranks,
+                           stage_params, stage_runtime)
 
 READS = ("model", "actor", "evolve", "runtime")
+CONDITION_USE_DRAWS = 2  # (noise, tau) draws averaged per chunk: ~1 min per round on the evolve profile
 
 
 def round_inputs(round: int, data_root: Path) -> tuple[Artifact, Artifact, Artifact, Artifact]:
@@ -48,16 +62,47 @@ def training_parts(demos: Artifact, labels_artifact: Artifact, pool: Artifact, d
                     for m in pool_members(pool)]
 
 
+def measure_condition_use(round: int, data_root: Path, draws: int = CONDITION_USE_DRAWS, seed: int = 0,
+                          device: str = "cpu") -> dict:
+    """Round ``round``'s actor and the base actor on every labelled chunk of the round's training
+    set: loss under own / flipped / null condition per stratum and label (condition_use)."""
+    demos, base, labels, pool = round_inputs(round, data_root)
+    actor_artifact = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
+    if labels.hash not in {record["hash"] for record in actor_artifact.meta["inputs"]}:
+        raise StageError(f"{actor_artifact.path}: trained on other labels than {labels.path} holds now")
+    actors = {"actor": (actor_artifact, load_actor(actor_artifact.path)), "base": (base, load_actor(base.path))}
+    config = actors["actor"][1].config
+    # the sampling shares (evolve.demo_share) weight batches, not a chunk's loss: any value serves
+    data = build_training_set(training_parts(demos, labels, pool, demo_share=0.5), config.horizon_fractions,
+                              config.chunk_size, Normalizer.load(base.file(NORMALIZER_FILE)))
+    conditions = np.asarray(data.conditions)
+    rows = np.flatnonzero(np.isin(conditions, ["positive", "negative"]))
+    strata = np.char.add(np.char.add(data.groups[rows].astype(str), "/"), data.tasks[rows].astype(str))
+    result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed}
+    for key, (artifact, model) in actors.items():
+        losses = condition_losses(model, data, load_tokenizer(artifact.path), rows, draws, seed, device=device)
+        result[key] = {"artifact": artifact.hash,
+                       "strata": condition_use(losses, conditions[rows], strata, data.episodes[rows])}
+    return result
+
+
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("actor", round, data_root)
     demos, base, labels_artifact, pool = round_inputs(round, data_root)
-    if existing_output(dest, chash, [demos, base, labels_artifact, pool]) is not None or \
-            run_in_ranks(params.actor.processes, "actor.processes", dest, "stages.evolve", round, params_file,
-                         data_root):
+    if existing_output(dest, chash, [demos, base, labels_artifact, pool]) is None and \
+            not run_in_ranks(params.actor.processes, "actor.processes", dest, "stages.evolve", round, params_file,
+                             data_root):
+        base.verify()  # its weights are loaded by path as the starting point
+        parts = training_parts(demos, labels_artifact, pool, params.evolve.demo_share)
+        train_into(dest, round, params, chash, actor_config(params, demos), parts,
+                   [demos, base, labels_artifact, pool], Normalizer.load(base.file(NORMALIZER_FILE)), init_from=base)
+    if current_world().rank != 0:  # rank 0 measures, once, after the world has trained
         return dest
-    base.verify()  # its weights are loaded by path as the starting point
-    parts = training_parts(demos, labels_artifact, pool, params.evolve.demo_share)
-    return train_into(dest, round, params, chash, actor_config(params, demos), parts,
-                      [demos, base, labels_artifact, pool], Normalizer.load(base.file(NORMALIZER_FILE)),
-                      init_from=base)
+    use_file = data_root / f"r{round}" / CONDITION_USE_FILE
+    actor_hash = open_artifact(dest, kind="actor").hash
+    if not use_file.is_file() or json.loads(use_file.read_text()).get("actor", {}).get("artifact") != actor_hash:
+        print(f"condition use of actor@{round} on its labelled training chunks ...", flush=True)
+        measured = measure_condition_use(round, data_root, device=stage_runtime(params).device)
+        write_bytes_atomic(use_file, (json.dumps(measured, indent=1, sort_keys=True) + "\n").encode())
+    return dest

@@ -1,6 +1,6 @@
 """report: data/report/report.md and its plots, from the artifacts of rounds 0..rounds (success,
-robustness, test conditions, label diagnostics, critic calibration, labels, training logs) and the
-blind control's evaluation, plus the last actor's online efficiency.
+robustness, test conditions, label diagnostics, condition use, critic calibration, labels, training
+logs) and the blind control's evaluation, plus the last actor's online efficiency.
 
 dvc.yaml gives it the last round's outputs as deps; earlier rounds are read through the same
 layout, and each round's metrics.json must name the eval artifact beside it and agree with the
@@ -16,6 +16,7 @@ import numpy as np
 import polars as pl
 
 from pave_core.artifacts import Artifact, ArtifactWriter, open_artifact
+from pave_core.diagnostics import CONDITION_USE_FILE
 from pave_core.efficiency import measure_online_efficiency
 from pave_core.episodes.manifest import read_manifest
 from pave_core.episodes.mcap_episode import read_episode
@@ -69,6 +70,7 @@ def load_round(round: int, data_root: Path) -> tuple[RoundResults, list[Artifact
         results.labels = pl.read_parquet(labels.file(LABELS_FILE))
         results.diagnostics = json.loads(labels.file(DIAGNOSTICS_FILE).read_text())
         results.conditions = _json(data_root / f"r{round}" / CONDITIONS_FILE)
+        results.condition_use = _json(data_root / f"r{round}" / CONDITION_USE_FILE)
         results.hashes |= {"critic": critic.hash, "labels": labels.hash}
     return results, [evaluation, actor]
 

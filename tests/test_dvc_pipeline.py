@@ -1,6 +1,7 @@
 """dvc.yaml agrees with the code: params = the sections each stage hashes; deps = the code it runs."""
 
 import ast
+import hashlib
 import importlib
 import json
 import os
@@ -183,6 +184,9 @@ def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tm
     assert f"`dvc repro` will run {len(ran)} stages" in first.stdout
     report = (work / "data/report/report.md").read_text()
     assert "| 2 |" in report and "## Robustness suite" in report
+    use = json.loads((work / "data/r2/condition_use.json").read_text())  # the round-2 actor stage wrote it
+    assert use["actor"]["artifact"] == hashlib.sha256((work / "data/r2/actor/ARTIFACT.json").read_bytes()).hexdigest()
+    assert use["actor"]["strata"] and f"| 2 | {next(iter(sorted(use['actor']['strata'])))} |" in report
     blind = json.loads((work / "data/blind/metrics.json").read_text())
     assert f"| blind control | " in report and f"`{blind['artifact'][:12]}` |" in report
     manifest = (work / "data/demo/manifest.parquet").read_bytes()

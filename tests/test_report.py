@@ -3,8 +3,8 @@
 import polars as pl
 import pytest
 
-from pave_core.report import (RoundResults, conditions_table, diagnostics_table, label_table, render_report,
-                              success_table)
+from pave_core.report import (RoundResults, condition_use_table, conditions_table, diagnostics_table, label_table,
+                              render_report, success_table)
 
 
 def _round(r: int, lift: float, stack: float, labels: pl.DataFrame | None = None) -> RoundResults:
@@ -57,6 +57,22 @@ def test_diagnostics_and_conditions_tables():
     assert row.splitlines()[2] == "| 2 | Lift | 3/4 | 0.188 | 0.50 | 0.88 | 1.00 | 0.75 | 3/6 | 0/2 |"
     table = conditions_table([RoundResults(1, {}, {}, pl.DataFrame(), {}, conditions=CONDITIONS)])
     assert table.splitlines()[2] == "| 1 | 75.0 | 50.0 | 25.0 | +25.0 ± 16.4 | +50.0 ± 18.9 | 2 |"
+
+
+def _use(own: float, gain: float | None, se: float | None) -> dict:
+    return {"chunks": 6, "episodes": 3, "loss_own_label": own, "loss_flipped_label": None if gain is None else own + gain,
+            "loss_null": own, "flip_gain": gain, "flip_gain_se": se, "flip_gain_relative": None if gain is None else gain / own}
+
+
+CONDITION_USE = {"actor": {"strata": {"pool/Lift": {"negative": _use(2.0, 0.1, 0.02), "positive": _use(0.5, -0.01, 0.005)}}},
+                 "base": {"strata": {"pool/Lift": {"negative": _use(8.0, 0.0, 0.01), "positive": _use(4.0, 0.04, None)}}}}
+
+
+def test_condition_use_table_sets_each_flip_gain_beside_the_base_actors():
+    lines = condition_use_table([_round(0, 0.5, 0.5), RoundResults(1, {}, {}, pl.DataFrame(), {},
+                                                                 condition_use=CONDITION_USE)]).splitlines()
+    assert lines[2:] == ["| 1 | pool/Lift | negative | 6 (3) | 2.000 | +0.1000 ± 0.0200 (+5.0%) | +0.0000 ± 0.0100 (+0.0%) |",
+                         "| 1 | pool/Lift | positive | 6 (3) | 0.500 | -0.0100 ± 0.0050 (-2.0%) | +0.0400 ± — (+1.0%) |"]
 
 
 def test_report_has_every_section_and_weighted_calibration_error():

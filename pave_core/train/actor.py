@@ -226,12 +226,12 @@ def make_batch(data: TrainingSet, idx: torch.Tensor, tokenizer, config: ActorCon
 
 @torch.no_grad()
 def condition_losses(actor: WorldActionActor, data: TrainingSet, tokenizer, rows: np.ndarray, draws: int,
-                     seed: int, batch_size: int = 128) -> dict[str, np.ndarray]:
+                     seed: int, batch_size: int = 128, device: torch.device | str = "cpu") -> dict[str, np.ndarray]:
     """Each anchor of ``rows``'s flow-matching loss (eq. 3 per chunk, clean E(o_t), averaged over
     ``draws`` seeded (noise, tau) pairs) under every condition, the same draws for all three, so
     that their differences are the condition's alone (pave_core.diagnostics.condition_use)."""
-    actor.eval()
-    generator = torch.Generator().manual_seed(seed)
+    actor.eval().to(device)
+    generator = torch.Generator().manual_seed(seed)  # drawn on the CPU: the same draws on any device
     shape = (draws, len(rows), *data.chunks.shape[1:])
     noise, tau = torch.randn(shape, generator=generator), torch.rand((draws, len(rows)), generator=generator)
     losses = {c: np.zeros(len(rows)) for c in CONDITIONS}
@@ -246,8 +246,9 @@ def condition_losses(actor: WorldActionActor, data: TrainingSet, tokenizer, rows
             for draw in range(draws):
                 batch: ActorBatch = {**chunk, "prompt_ids": prompt_ids, "prompt_mask": prompt_mask,
                                      "noise": noise[draw, span], "tau": tau[draw, span]}
+                batch = {key: value.to(device) for key, value in batch.items()}
                 velocity, target, _ = actor.flow_velocities(batch)
-                loss[span] += chunk_flow_matching_loss(velocity, target, batch["action_mask"]).numpy() / draws
+                loss[span] += chunk_flow_matching_loss(velocity, target, batch["action_mask"]).cpu().numpy() / draws
     return losses
 
 
