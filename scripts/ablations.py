@@ -19,10 +19,11 @@ A seed sets every trained part's seed (actor, critic, rollout noise); the frozen
 Tables: a row's mean is over seeds (± their sample standard deviation) with each seed's mean;
 per task, the success pooled over seeds with its 95% Wilson interval. `--against NAME` adds the
 paired difference to experiment NAME's row of the same round (`base`: the row's own base actor;
-`untagged`: the same ablation queued without `--tag`, e.g. `--tag x8` against the default horizon),
-over the same (seed, task, state) episodes, with its standard error clustered by seed. `--rows
-rounds` gives one row per evaluated round (0 = base), `conditions` the Table 8 rows (positive,
-null, negative on the same states), `diagnostics` the label diagnostics per round and task.
+`untagged`: the same ablation queued without `--tag`, e.g. `--tag x8` against the default horizon;
+`--against-tag TAG` instead: the same ablation queued with `--tag TAG`), over the same (seed, task,
+state) episodes, with its standard error clustered by seed. `--rows rounds` gives one row per
+evaluated round (0 = base), `conditions` the Table 8 rows (positive, null, negative on the same
+states), `diagnostics` the label diagnostics per round and task.
 """
 
 from __future__ import annotations
@@ -172,10 +173,11 @@ def _difference(pairs: list[tuple[int, dict, dict]]) -> str:
     return f"{100 * d.mean:+.1f} ± {100 * d.se:.1f}" + (f" ({d.z:.1f} SE)" if math.isfinite(d.z) else "")
 
 
-def _header(tasks: list[str], against: str | None) -> list[str]:
+def _header(tasks: list[str], against: str | None, untagged: str | None) -> list[str]:
     columns = ["row", "experiment", "seeds", "mean % ± sd", "mean % per seed", *(f"{t} % [95% CI]" for t in tasks)]
     if against:
-        control = "the same without --tag" if against == "untagged" else against
+        control = against if against != "untagged" else \
+            "the same without --tag" if untagged in (None, "dev") else f"the same as {untagged}"
         columns.append(f"vs {control}: points ± s.e. (seed-clustered)")
     return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
 
@@ -195,7 +197,7 @@ def tabulate(ablations: list[dict], runs: dict[str, dict], seeds: list[int], pro
     under the ``untagged`` tag (the split's own: None on held-out, "dev" on dev)."""
     tasks = sorted({t for run in runs.values() for f, m in run["metrics"].items() if f.endswith("/metrics.json")
                     for t in m.get("success_rate", {})})
-    lines = _header(tasks, against)
+    lines = _header(tasks, against, untagged)
     for ablation, tag, name in _variants(ablations, tags):
         runs_by_seed = {s: run for s in seeds if (run := runs.get(experiment_name(ablation, s, profile, tag)))}
         control_name, control_tag = (ablation["name"], untagged) if against == "untagged" else (against, tag)
@@ -335,6 +337,9 @@ def main(argv: list[str] | None = None) -> int:
     table.add_argument("--against", metavar="NAME",
                        help="paired difference to this experiment's row (base: the row's own base actor; "
                             "untagged: the same ablation queued without --tag)")
+    table.add_argument("--against-tag", metavar="TAG",
+                       help="paired difference to the same ablation queued with this --tag (e.g. the same "
+                            "experiment under other settings)")
     table.add_argument("--from", dest="sources", type=Path, nargs="+",
                        help="snapshots instead of `dvc exp show` (several: their experiments together)")
     table.add_argument("--write", type=Path, help="write the table into this file's generated block --block")
@@ -359,6 +364,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if bool(args.write) != bool(args.block):
         parser.error("--write and --block go together")
+    if args.against and args.against_tag is not None:
+        parser.error("--against and --against-tag: one control per table")
     if args.sources:
         runs = merged_snapshots(args.sources)
     else:
@@ -372,8 +379,9 @@ def main(argv: list[str] | None = None) -> int:
     elif {"conditions", "diagnostics"} & set(kinds):
         parser.error("--rows conditions and --rows diagnostics make tables of their own")
     else:
-        text = tabulate(ablations, runs, args.seeds, args.profile, kinds, tags, args.against,
-                        split_tag(args.split, None))
+        text = tabulate(ablations, runs, args.seeds, args.profile, kinds, tags,
+                        "untagged" if args.against_tag is not None else args.against,
+                        split_tag(args.split, args.against_tag))
     print(text)
     if args.write:
         write_block(args.write, args.block, ["python", "scripts/ablations.py", *(argv or sys.argv[1:])], text)

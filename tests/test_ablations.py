@@ -170,6 +170,13 @@ def test_against_a_control_pairs_the_same_episodes_and_clusters_by_seed():
     (row,) = ablations.tabulate([pave], tagged, [0, 1], kinds=("last",), tags=["x8"],
                                 against="untagged").splitlines()[2:]
     assert row.startswith("| PAVE | pave-x8 (round 1) |") and row.endswith("| +12.5 ± 12.5 (1.0 SE) |")
+    # --against-tag k1: the same ablation under another tag is the control
+    other = {"pave-x8-s0": runs["pave-s0"], "pave-x8-s1": runs["pave-s1"],
+             "pave-k1-s0": runs["bc-s0"], "pave-k1-s1": runs["bc-s1"]}
+    header, _, row = ablations.tabulate([pave], other, [0, 1], kinds=("last",), tags=["x8"], against="untagged",
+                                        untagged="k1").splitlines()
+    assert header.endswith("| vs the same as k1: points ± s.e. (seed-clustered) |")
+    assert row.endswith("| +12.5 ± 12.5 (1.0 SE) |")
     # `--tag '' x8` on held out: the '' row is the untagged control itself
     tags = [ablations.split_tag("heldout", tag) for tag in ("", "x8")]
     untagged_row, _ = ablations.tabulate([pave], tagged, [0, 1], kinds=("last",), tags=tags, against="untagged",
