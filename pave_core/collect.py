@@ -32,7 +32,7 @@ from tqdm import tqdm
 from pave_core.artifacts import Artifact, ArtifactWriter, sha256_file, sha256_json, write_bytes_atomic
 from pave_core.episodes.manifest import MANIFEST_FILE, manifest_row, write_manifest
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, EpisodeMeta, EpisodeWriter, read_episode
-from pave_core.episodes.splits import SPLIT_BLOCK, SPLITS
+from pave_core.episodes.splits import SPLIT_BLOCK, SPLITS, episode_id
 from pave_core.ray_backend import RayBackend, TaskLost, ray_map
 from pave_core.sim.env import make_env
 from pave_core.sim.experts import make_expert
@@ -56,8 +56,7 @@ class EpisodeJob:
 
     @property
     def episode_id(self) -> str:
-        suffix = f"-a{self.attempt}" if self.attempt else ""  # attempt 0 keeps the one-attempt ids
-        return f"r{self.round}-{self.task}-{self.init_state_id:07d}{suffix}"
+        return episode_id(self.round, self.task, self.init_state_id, self.attempt)
 
     @property
     def episode_seed(self) -> int:

@@ -111,8 +111,9 @@ def condition_use(losses: dict[str, np.ndarray], labels: np.ndarray, strata: np.
     """Per stratum (e.g. ``demo/Lift``) and label, from each labelled chunk's flow-matching loss
     (eq. 3, one value per chunk, same noise and time) under each condition ``losses[c]``: the mean
     loss under its own label, the flipped one and null, and ``flip_gain``, the mean increase from
-    own to flipped label, with its standard error clustered by episode (chunks of one episode
-    share a state trajectory; none from a single episode) and relative to the own-label loss.
+    own to flipped label, with its standard error clustered by ``episodes`` (chunks of one episode
+    share a state trajectory; pass each chunk's start, episode_start, where attempts share one;
+    none from a single cluster) and relative to the own-label loss.
     0 means the condition is unused; a positive gain, that the actor's actions depend on it where
     it was trained."""
     labels, strata, episodes = np.asarray(labels), np.asarray(strata), np.asarray(episodes)

@@ -173,7 +173,7 @@ def condition_use_table(rounds: list[RoundResults]) -> str:
                                   f"({_maybe(u['flip_gain_relative'], '+.1%')})")
                 rows.append([str(r.round), stratum, label, f"{row['chunks']} ({row['episodes']})",
                              f"{row['loss_own_label']:.3f}", gain(row), gain(base[stratum][label])])
-    return _table(["round", "anchors", "label", "chunks (episodes)", "loss, own label",
+    return _table(["round", "anchors", "label", "chunks (initial states)", "loss, own label",
                    "flip gain ± s.e. (relative)", "base actor's flip gain"], rows)
 
 
@@ -294,7 +294,7 @@ critics that never saw it), of V(s_0) and of the positive label. 0.5 is chance.
 
 On every labelled chunk the round's actor trained on: its flow-matching loss (eq. 3, the same noise
 and flow time under every condition) under the chunk's own label, and the flip gain, the rise in
-that loss when the label is flipped (± its standard error, clustered by episode). The base actor,
+that loss when the label is flipped (± its standard error, clustered by initial state). The base actor,
 which never saw a rollout label, is the reference: a flip gain no larger than the base's means the
 condition tells the actor nothing about those chunks, and no test-time condition can move it.
 

@@ -37,8 +37,8 @@ def _fmt(value: float | None, digits: int = 3) -> str:
 
 
 def table(measured: dict) -> str:
-    lines = ["| experiment | actor | anchors | label | chunks (episodes) | loss, own label | flipped | null "
-             "| flip gain ± s.e. (episode-clustered) | gain / own loss |",
+    lines = ["| experiment | actor | anchors | label | chunks (initial states) | loss, own label | flipped | null "
+             "| flip gain ± s.e. (clustered by initial state) | gain / own loss |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, entry in measured.items():
         for key in ("actor", "base"):

@@ -23,7 +23,9 @@ from pave_core.diagnostics import CONDITION_USE_FILE, condition_use
 from pave_core.distributed import current_world
 from pave_core.features import load_features
 from pave_core.labels import LABELS_FILE
-from pave_core.models.actor import load_actor
+from pave_core.episodes.splits import episode_start
+from pave_core.models.actor import CONFIG_FILE, load_actor
+from pave_core.models.config import ActorConfig
 from pave_core.models.tokenizer import load_tokenizer
 from pave_core.normalizer import NORMALIZER_FILE, Normalizer
 from pave_core.pool import pool_members
@@ -70,19 +72,19 @@ def measure_condition_use(round: int, data_root: Path, draws: int = CONDITION_US
     actor_artifact = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
     if labels.hash not in {record["hash"] for record in actor_artifact.meta["inputs"]}:
         raise StageError(f"{actor_artifact.path}: trained on other labels than {labels.path} holds now")
-    actors = {"actor": (actor_artifact, load_actor(actor_artifact.path)), "base": (base, load_actor(base.path))}
-    config = actors["actor"][1].config
+    config = ActorConfig.model_validate_json(actor_artifact.file(CONFIG_FILE).read_text())
     # the sampling shares (evolve.demo_share) weight batches, not a chunk's loss: any value serves
     data = build_training_set(training_parts(demos, labels, pool, demo_share=0.5), config.horizon_fractions,
                               config.chunk_size, Normalizer.load(base.file(NORMALIZER_FILE)))
     conditions = np.asarray(data.conditions)
     rows = np.flatnonzero(np.isin(conditions, ["positive", "negative"]))
     strata = np.char.add(np.char.add(data.groups[rows].astype(str), "/"), data.tasks[rows].astype(str))
-    result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed}
-    for key, (artifact, model) in actors.items():
-        losses = condition_losses(model, data, load_tokenizer(artifact.path), rows, draws, seed, device=device)
-        result[key] = {"artifact": artifact.hash,
-                       "strata": condition_use(losses, conditions[rows], strata, data.episodes[rows])}
+    starts = np.array([episode_start(e) for e in data.episodes[rows]])  # attempts of one start: one cluster
+    result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed, "device": str(device)}
+    for key, artifact in (("actor", actor_artifact), ("base", base)):  # one model on the device at a time
+        losses = condition_losses(load_actor(artifact.path), data, load_tokenizer(artifact.path), rows, draws, seed,
+                                  device=device)
+        result[key] = {"artifact": artifact.hash, "strata": condition_use(losses, conditions[rows], strata, starts)}
     return result
 
 

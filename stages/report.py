@@ -71,6 +71,9 @@ def load_round(round: int, data_root: Path) -> tuple[RoundResults, list[Artifact
         results.diagnostics = json.loads(labels.file(DIAGNOSTICS_FILE).read_text())
         results.conditions = _json(data_root / f"r{round}" / CONDITIONS_FILE)
         results.condition_use = _json(data_root / f"r{round}" / CONDITION_USE_FILE)
+        if results.condition_use["actor"]["artifact"] != actor.hash:
+            raise StageError(f"{data_root / f'r{round}' / CONDITION_USE_FILE}: measured on another actor than "
+                             f"{actor.path} holds; rerun `pave-stage actor --round {round}`")
         results.hashes |= {"critic": critic.hash, "labels": labels.hash}
     return results, [evaluation, actor]
 

@@ -69,9 +69,9 @@ def test_critics_trained_in_two_processes_are_the_ones_trained_in_one():
     np.testing.assert_array_equal(one.cross_fit, two.cross_fit)
 
 
-def test_cross_fitting_needs_as_many_episodes_as_folds():
+def test_cross_fitting_needs_as_many_initial_states_as_folds():
     ids, states, y = _toy_pool(n_episodes=2, length=3)
-    with pytest.raises(ValueError, match="at least 3 episodes"):
+    with pytest.raises(ValueError, match="at least 3 initial states"):
         score_pool(CriticConfig(width=16, num_layers=1), states, np.zeros((len(y), 9), np.float32), y, ids,
                    folds=3, steps=1, batch_size=2, lr=1e-3, seed=0)
 

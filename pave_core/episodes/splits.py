@@ -7,6 +7,7 @@ id alone says which split it belongs to, and every reader checks it.
 
 from __future__ import annotations
 
+import re
 from typing import Iterable
 
 SPLITS = ("demo", "evolution", "dev", "heldout")
@@ -29,6 +30,18 @@ def init_state_ids(split: str, count: int, offset: int = 0) -> list[int]:
         raise ValueError(f"ids {offset}..{offset + count} do not fit the {split} block")
     base = SPLITS.index(split) * SPLIT_BLOCK
     return list(range(base + offset, base + offset + count))
+
+
+def episode_id(round: int, task: str, init_state_id: int, attempt: int = 0) -> str:
+    """An episode's id: its round, task and initial state, then ``-a<k>`` for attempt k > 0 of that
+    state (collect_rollouts.attempts_per_state), so one-attempt collections keep their ids."""
+    return f"r{round}-{task}-{init_state_id:07d}" + (f"-a{attempt}" if attempt else "")
+
+
+def episode_start(episode_id: str) -> str:
+    """The id of attempt 0 of the episode's initial state: what every attempt from that start
+    shares (cross-fitting and standard errors treat them as one unit)."""
+    return re.sub(r"-a[0-9]+$", "", episode_id)
 
 
 def split_of(init_state_id: int) -> str:

@@ -21,6 +21,7 @@ import torch
 from tqdm import tqdm
 
 from pave_core.distributed import SINGLE, World, data_parallel, sum_over_ranks
+from pave_core.episodes.splits import episode_start
 from pave_core.models.actor import WorldActionActor
 from pave_core.models.critic import CriticConfig, ValueCritic
 from pave_core.models.tokenizer import tokenize_prompts
@@ -111,11 +112,13 @@ def predict_values(critic: ValueCritic, states: torch.Tensor, proprio: torch.Ten
 
 
 def episode_folds(episode_ids: Sequence[str], folds: int) -> np.ndarray:
-    """Fold of each row's episode: episodes in the order of their ids' sha256, dealt round-robin, so
-    folds differ in size by at most one episode and the assignment depends on the ids alone."""
-    order = sorted(set(episode_ids), key=lambda e: hashlib.sha256(e.encode()).hexdigest())
-    fold_of = {episode: rank % folds for rank, episode in enumerate(order)}
-    return np.array([fold_of[e] for e in episode_ids])
+    """Fold of each row's episode: initial states (every attempt from one start shares a fold, so
+    no cross-fit critic saw the start it scores) in the order of their ids' sha256, dealt
+    round-robin, so folds differ in size by at most one start and depend on the ids alone."""
+    starts = [episode_start(e) for e in episode_ids]
+    order = sorted(set(starts), key=lambda e: hashlib.sha256(e.encode()).hexdigest())
+    fold_of = {start: rank % folds for rank, start in enumerate(order)}
+    return np.array([fold_of[s] for s in starts])
 
 
 @dataclass
@@ -145,9 +148,10 @@ def score_pool(cfg: CriticConfig, states: torch.Tensor, proprio_raw: np.ndarray,
     proprio = torch.from_numpy((proprio_raw - mean) / std).float()
     fold = episode_folds(episode_ids, folds)
     subsets = [np.arange(len(y))] + [np.flatnonzero(fold != k) for k in range(folds)]
-    if len(set(episode_ids)) < folds:
-        raise ValueError(f"cross-fitting needs at least {folds} episodes (critic.cross_fit_folds), "
-                         f"the pool has {len(set(episode_ids))}")
+    starts = len({episode_start(e) for e in episode_ids})
+    if starts < folds:
+        raise ValueError(f"cross-fitting needs at least {folds} initial states (critic.cross_fit_folds), "
+                         f"the pool has {starts}")
     jobs = [(cfg, states[torch.from_numpy(rows)], proprio[torch.from_numpy(rows)], y[rows],
              {"steps": steps, "batch_size": batch_size, "lr": lr, "seed": seed + k,
               "desc": "critic" if k == 0 else f"critic fold {k - 1}", "runtime": runtime, "world": world})

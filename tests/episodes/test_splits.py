@@ -1,7 +1,9 @@
+import numpy as np
 import pytest
 
-from pave_core.episodes.splits import (SPLIT_BLOCK, SPLITS, SplitIsolationError, check_split,
-                                       init_state_ids, split_of)
+from pave_core.episodes.splits import (SPLIT_BLOCK, SPLITS, SplitIsolationError, check_split, episode_id,
+                                       episode_start, init_state_ids, split_of)
+from pave_core.train.critic import episode_folds
 
 
 def test_splits_never_share_an_initial_state():
@@ -34,3 +36,14 @@ def test_reader_refuses_other_splits_and_mislabelled_rows():
         check_split([_row("demo", 0), _row("heldout", held)], "demo", "m.parquet")
     with pytest.raises(SplitIsolationError, match="says split 'demo' but .* belongs to 'heldout'"):
         check_split([_row("demo", held)], {"demo", "heldout"}, "m.parquet")
+
+
+def test_attempts_of_one_start_share_its_id_and_fold():
+    ids = [episode_id(1, "Lift", 1_000_000 + state, attempt) for state in range(6) for attempt in range(3)]
+    assert ids[:3] == ["r1-Lift-1000000", "r1-Lift-1000000-a1", "r1-Lift-1000000-a2"]
+    assert {episode_start(e) for e in ids} == {episode_id(1, "Lift", 1_000_000 + state) for state in range(6)}
+    folds = episode_folds(ids, 3)
+    assert all(len(set(folds[3 * s:3 * s + 3])) == 1 for s in range(6))  # a start's attempts: one fold
+    assert sorted(np.bincount(folds).tolist()) == [6, 6, 6]  # 2 starts of 3 attempts per fold
+    singles = [episode_id(1, "Lift", 1_000_000 + state) for state in range(6)]
+    assert episode_folds(singles, 3).tolist() == folds[::3].tolist()  # one attempt: the folds as before
