@@ -9,6 +9,8 @@ cross-fitted (each episode scored by critics that never trained on it):
   there is nothing for a critic to rank (its targets depend on t alone);
 - ``roc_auc`` of the chunk advantage, of V(s_0) and of the positive label against the episode's
   success: 0.5 is chance, 1.0 orders every successful episode's chunks above every failed one's;
+  with several attempts per initial state, ``within_start_auc`` compares attempts of one start
+  only, where the state cannot be what the advantage ranks;
 - positives by outcome: how the labels split successful and failed episodes' chunks;
 - ``condition_use``: whether a trained actor reads its condition at all: how much worse it fits
   its own labelled chunks when their label is flipped (a label that changes nothing in the fit
@@ -20,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
+from pave_core.episodes.splits import ATTEMPT_SUFFIX
 from pave_core.stats import paired_difference
 
 CONDITION_USE_FILE = "condition_use.json"  # data/r<R>/: condition_use of the round's actor and the base
@@ -47,6 +50,22 @@ def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float | None:
     return float(u / (n_pos * n_neg))
 
 
+def within_start_auc(scores: np.ndarray, positive: np.ndarray, starts: np.ndarray) -> float | None:
+    """roc_auc over the pairs that share an initial state only (collect_rollouts.attempts_per_state):
+    the probability that a successful attempt's chunk outscores a failed attempt's chunk from the
+    same start, ties one half, pooled over every start with both outcomes (each weighted by its
+    pairs). What the state alone predicts cancels; None when no start has both outcomes."""
+    scores, positive, starts = np.asarray(scores, dtype=float), np.asarray(positive, dtype=bool), np.asarray(starts)
+    wins, pairs = 0.0, 0
+    for start in np.unique(starts):
+        mine = starts == start
+        auc = roc_auc(scores[mine], positive[mine])
+        if auc is not None:
+            n = int(positive[mine].sum()) * int((~positive[mine]).sum())
+            wins, pairs = wins + auc * n, pairs + n
+    return wins / pairs if pairs else None
+
+
 def outcome_variance(successes: int, episodes: int) -> dict:
     """Counts and the Bernoulli variance p (1 - p) of a task's pooled episode outcomes."""
     rate = successes / episodes if episodes else None
@@ -60,22 +79,30 @@ def _rounded(value: float | None) -> float | None:
 
 def advantage_diagnostics(advantages: pl.DataFrame) -> dict[str, dict]:
     """Per task, from advantages.parquet rows of the critic-ranked (policy) steps: the outcome
-    variance of its episodes and the AUCs against episode success of the eligible chunks'
-    in-sample and cross-fitted advantages and of each episode's V(s_0)."""
+    variance of its episodes, how many initial states had both outcomes among their attempts, and
+    the AUCs against episode success of the eligible chunks' in-sample and cross-fitted advantages
+    (over all pairs, and within starts) and of each episode's V(s_0)."""
     result = {}
+    advantages = advantages.with_columns(start=pl.col("episode_id").str.replace(ATTEMPT_SUFFIX, ""))  # episode_start
     for task in sorted(advantages["task"].unique().to_list()):
         rows = advantages.filter(pl.col("task") == task)
         episodes = rows.group_by("episode_id").agg(
-            success=(pl.col("outcome").first() == "success"),
+            start=pl.col("start").first(), success=(pl.col("outcome").first() == "success"),
             v0_in_sample=pl.col("value_in_sample").sort_by("t").first(),
             v0_cross_fit=pl.col("value_cross_fit").sort_by("t").first()).sort("episode_id")
+        mixed = episodes.group_by("start").agg(both=pl.col("success").n_unique() == 2)
         chunks = rows.filter(pl.col("eligible"))
-        success = (chunks["outcome"] == "success").to_numpy()
+        success, starts = (chunks["outcome"] == "success").to_numpy(), chunks["start"].to_numpy()
         result[task] = {
             **outcome_variance(int(episodes["success"].sum()), episodes.height),
+            "starts": mixed.height, "starts_with_both_outcomes": int(mixed["both"].sum()),
             "eligible_chunks": chunks.height,
             "auc_advantage_in_sample": _rounded(roc_auc(chunks["advantage_in_sample"].to_numpy(), success)),
             "auc_advantage_cross_fit": _rounded(roc_auc(chunks["advantage_cross_fit"].to_numpy(), success)),
+            "auc_advantage_in_sample_within_start": _rounded(within_start_auc(
+                chunks["advantage_in_sample"].to_numpy(), success, starts)),
+            "auc_advantage_cross_fit_within_start": _rounded(within_start_auc(
+                chunks["advantage_cross_fit"].to_numpy(), success, starts)),
             "auc_value_s0_in_sample": _rounded(roc_auc(episodes["v0_in_sample"].to_numpy(),
                                                        episodes["success"].to_numpy())),
             "auc_value_s0_cross_fit": _rounded(roc_auc(episodes["v0_cross_fit"].to_numpy(),

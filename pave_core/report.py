@@ -133,12 +133,14 @@ def diagnostics_table(rounds: list[RoundResults]) -> str:
                                      if by.get(outcome) and sum(by[outcome].values()) else "—")
             rows.append([str(r.round), task, f"{d['successes']}/{d['episodes']}",
                          "—" if d["outcome_variance"] is None else f"{d['outcome_variance']:.3f}",
+                         f"{d['starts_with_both_outcomes']}/{d['starts']}",
                          _auc(d["auc_advantage_in_sample"]), _auc(d["auc_advantage_cross_fit"]),
+                         _auc(d["auc_advantage_cross_fit_within_start"]),
                          _auc(d["auc_value_s0_cross_fit"]), _auc(d.get("auc_positive_label")),
                          share("success"), share("failure")])
-    return _table(["round", "task", "successful episodes", "outcome variance", "AUC A (in-sample)",
-                   "AUC A (cross-fit)", "AUC V(s0) (cross-fit)", "AUC positive label", "positives / chunks of successes",
-                   "positives / chunks of failures"], rows)
+    return _table(["round", "task", "successful episodes", "outcome variance", "starts with both outcomes",
+                   "AUC A (in-sample)", "AUC A (cross-fit)", "AUC A within start (cross-fit)", "AUC V(s0) (cross-fit)",
+                   "AUC positive label", "positives / chunks of successes", "positives / chunks of failures"], rows)
 
 
 def conditions_table(rounds: list[RoundResults]) -> str:
@@ -286,7 +288,9 @@ its condition, trained on labels that mean something, gives positive > null > ne
 Per task, over the pooled rollouts: how many episodes succeeded (with no variance there is nothing
 to rank, and the task is trained under null), and the ROC-AUC against episode success of the eligible
 chunks' advantage (in-sample: the critic scoring its own training pool; cross-fit: each episode scored by
-critics that never saw it), of V(s_0) and of the positive label. 0.5 is chance.
+critics that never saw its start), of V(s_0) and of the positive label. 0.5 is chance. With several
+attempts per initial state (`collect_rollouts.attempts_per_state`), the starts whose attempts had both
+outcomes, and the AUC over pairs of attempts of one start: what the advantage knows beyond the state.
 
 {diagnostics_table(rounds)}
 

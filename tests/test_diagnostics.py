@@ -3,7 +3,7 @@
 import polars as pl
 import pytest
 
-from pave_core.diagnostics import advantage_diagnostics, label_diagnostics, outcome_variance, roc_auc
+from pave_core.diagnostics import advantage_diagnostics, label_diagnostics, outcome_variance, roc_auc, within_start_auc
 
 
 def test_roc_auc_counts_ordered_pairs_and_half_ties():
@@ -87,3 +87,27 @@ def test_condition_use_is_the_episode_clustered_loss_increase_from_own_to_flippe
     assert negative["flip_gain_se"] == pytest.approx(0.5) and negative["episodes"] == 2
     demo = use["demo/Lift"]["positive"]
     assert demo["flip_gain"] == pytest.approx(0.2) and "negative" not in use["demo/Lift"]
+
+
+def test_within_start_auc_ranks_attempts_of_one_start_only():
+    # start a: success 0.9, failure 0.5 -> 1 of 1; start b: success 0.1, failures 0.2 and 0.1 -> 0 + 1/2
+    # of 2; start c has one outcome and counts nowhere, though its 0.95 would top every pair: (1 + 0.5) / 3
+    scores = [0.9, 0.5, 0.1, 0.2, 0.1, 0.95, 0.0]
+    success = [True, False, True, False, False, True, True]
+    starts = ["a", "a", "b", "b", "b", "c", "c"]
+    assert within_start_auc(scores, success, starts) == pytest.approx(0.5)
+    assert within_start_auc([0.3, 0.2], [True, True], ["a", "a"]) is None
+
+
+def test_advantage_diagnostics_count_the_starts_whose_attempts_differ():
+    rows = []
+    for episode, outcome, advantage in [("r1-Lift-1000000", "success", 0.4), ("r1-Lift-1000000-a1", "failure", 0.1),
+                                        ("r1-Lift-1000001", "failure", 0.5), ("r1-Lift-1000001-a1", "failure", 0.6)]:
+        rows.append({"episode_id": episode, "task": "Lift", "t": 0, "outcome": outcome, "eligible": True,
+                     "advantage_in_sample": advantage, "advantage_cross_fit": -advantage,
+                     "value_in_sample": -0.5, "value_cross_fit": -0.5})
+    lift = advantage_diagnostics(pl.DataFrame(rows))["Lift"]
+    assert (lift["starts"], lift["starts_with_both_outcomes"]) == (2, 1)
+    # over all pairs the success (0.4) tops one of three failures; within start 1000000 it tops its one
+    assert lift["auc_advantage_in_sample"] == pytest.approx(0.3333) and lift["auc_advantage_in_sample_within_start"] == 1.0
+    assert lift["auc_advantage_cross_fit_within_start"] == 0.0

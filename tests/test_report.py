@@ -42,8 +42,9 @@ def test_label_table_counts_labels_per_source_and_the_untrained_chunks():
 
 
 DIAGNOSTICS = {"tasks": {"Lift": {
-    "successes": 3, "episodes": 4, "outcome_variance": 0.1875, "auc_advantage_in_sample": 0.5,
-    "auc_advantage_cross_fit": 0.875, "auc_value_s0_cross_fit": 1.0, "auc_positive_label": 0.75,
+    "successes": 3, "episodes": 4, "outcome_variance": 0.1875, "starts": 2, "starts_with_both_outcomes": 1,
+    "auc_advantage_in_sample": 0.5, "auc_advantage_cross_fit": 0.875, "auc_advantage_cross_fit_within_start": 0.25,
+    "auc_value_s0_cross_fit": 1.0, "auc_positive_label": 0.75,
     "labels_by_outcome": {"success": {"positive": 3, "negative": 1, "null": 0, "untrained": 2},
                           "failure": {"positive": 0, "negative": 2, "null": 0, "untrained": 0}}}}}
 CONDITIONS = {"episodes_per_task": 2, "conditions": {c: {"mean_success_rate": r} for c, r in
@@ -54,7 +55,7 @@ CONDITIONS = {"episodes_per_task": 2, "conditions": {c: {"mean_success_rate": r}
 
 def test_diagnostics_and_conditions_tables():
     row = diagnostics_table([_round(1, 0.5, 0.5)] + [RoundResults(2, {}, {}, pl.DataFrame(), {}, diagnostics=DIAGNOSTICS)])
-    assert row.splitlines()[2] == "| 2 | Lift | 3/4 | 0.188 | 0.50 | 0.88 | 1.00 | 0.75 | 3/6 | 0/2 |"
+    assert row.splitlines()[2] == "| 2 | Lift | 3/4 | 0.188 | 1/2 | 0.50 | 0.88 | 0.25 | 1.00 | 0.75 | 3/6 | 0/2 |"
     table = conditions_table([RoundResults(1, {}, {}, pl.DataFrame(), {}, conditions=CONDITIONS)])
     assert table.splitlines()[2] == "| 1 | 75.0 | 50.0 | 25.0 | +25.0 ± 16.4 | +50.0 ± 18.9 | 2 |"
 
