@@ -98,6 +98,7 @@ collect_rollouts:
   workers: 2
   correct_after: 0
   correct_min_progress: 0.02
+  action_noise: 0.0
   attempts_per_state: 1
 critic:
   kind: distributional

@@ -181,6 +181,8 @@ collect_rollouts:
   # as `correction` steps, labelled positive (0 = off).
   correct_after: 0
   correct_min_progress: 0.02
+  # Std of Gaussian noise on every executed rollout action (exploration; recorded as executed).
+  action_noise: 0.0
   # Rollouts from each initial state, each with its own sampling noise (episodes_per_task in all):
   # above 1, one start carries both outcomes and only the advantage label tells its chunks apart.
   attempts_per_state: 1

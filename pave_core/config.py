@@ -132,6 +132,10 @@ class CollectRolloutsParams(_Section):
         "it; its steps are `correction` segments, labelled positive. 0 = off."))
     correct_min_progress: float = Field(default=0.02, gt=0.0, description=(
         "Rise of the shaped reward over its best so far that counts as progress for correct_after."))
+    action_noise: float = Field(default=0.0, ge=0.0, le=1.0, description=(
+        "Std of Gaussian noise added to every executed rollout action (on the [-1, 1] action scale; "
+        "seeded per episode), so attempts from one start can differ in outcome; the executed action is "
+        "what is recorded. Evaluation never adds it. 0 = the policy's own sampling only."))
     attempts_per_state: int = Field(default=1, ge=1, description=(
         "Rollouts from each initial state, each with its own sampling noise; episodes_per_task of them "
         "in all, from episodes_per_task / attempts_per_state states. Above 1, chunks from one start carry "

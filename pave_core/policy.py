@@ -99,6 +99,7 @@ class PolicySpec:
     seed: int = 0
     device: str = "cpu"  # runtime.device and runtime.precision, resolved in each worker
     precision: str = "fp32"
+    action_noise: float = 0.0  # exploration (collect_rollouts.action_noise); evaluation acts without
     action_source = "policy"
 
     def build(self, task: str) -> "PolicyController":
@@ -106,7 +107,7 @@ class PolicySpec:
         stat = os.stat(Path(self.actor_dir) / WEIGHTS_FILE)
         policy = _shared_policy(self.actor_dir, (stat.st_ino, stat.st_mtime_ns, stat.st_size), self.condition,
                                 self.device, self.precision)
-        return PolicyController(policy, self.execute_steps, self.policy_version, self.seed)
+        return PolicyController(policy, self.execute_steps, self.policy_version, self.seed, self.action_noise)
 
 
 @functools.lru_cache(maxsize=1)
@@ -120,19 +121,25 @@ def _shared_policy(actor_dir: str, weights_identity: tuple[int, int, int], condi
 class PolicyController:
     action_source = "policy"
 
-    def __init__(self, policy: Policy, execute_steps: int, policy_version: str, seed: int) -> None:
+    def __init__(self, policy: Policy, execute_steps: int, policy_version: str, seed: int,
+                 action_noise: float = 0.0) -> None:
         self.policy, self.seed, self.instruction = policy, seed, ""
-        self.execute_steps, self.policy_version = execute_steps, policy_version
+        self.execute_steps, self.policy_version, self.action_noise = execute_steps, policy_version, action_noise
         self._queue: list[np.ndarray] = []
+        self._noise = np.random.default_rng(0)
 
     def reset(self, observation, episode_seed: int, instruction: str) -> None:
         self._queue, self.instruction = [], instruction
         self.policy.generator.manual_seed(self.seed * 1_000_003 + episode_seed)
+        self._noise = np.random.default_rng([self.seed, episode_seed])  # apart from the flow noise's stream
 
     def act(self, observation) -> np.ndarray:
         if not self._queue:
             self._queue = list(self.policy.act(observation, self.instruction)[: self.execute_steps])
-        return self._queue.pop(0)
+        action = self._queue.pop(0)
+        if self.action_noise:  # what is executed, and so recorded and trained on, is the perturbed action
+            action = action + self._noise.normal(0.0, self.action_noise, action.shape).astype(action.dtype)
+        return action
 
     def reads_images_next(self) -> bool:
         return not self._queue  # the next act samples a new chunk from its observation

@@ -44,3 +44,16 @@ def test_a_worker_loads_its_policy_once_for_every_task_and_again_for_a_new_check
     negative = PolicySpec(actor_dir=str(tmp_path), policy_version="p", condition="negative").build("Lift")
     assert loads[-1] == (str(tmp_path), "negative") and len(loads) == 3 and negative.policy is not lift.policy
     policy_module._shared_policy.cache_clear()
+
+
+def test_action_noise_perturbs_each_executed_action_from_the_episode_seed():
+    def actions(noise, episode_seed):
+        controller = PolicyController(_ChunkPolicy(), execute_steps=3, policy_version="p", seed=0, action_noise=noise)
+        controller.reset(None, episode_seed=episode_seed, instruction="lift the red cube")
+        return np.stack([controller.act(None) for _ in range(6)])
+    plain = actions(0.0, 1)
+    assert plain[:, 0].tolist() == [1, 1, 1, 2, 2, 2]
+    noisy = actions(0.1, 1)
+    np.testing.assert_array_equal(noisy, actions(0.1, 1))  # the same episode, the same noise
+    assert not np.array_equal(noisy, actions(0.1, 2)) and noisy.dtype == np.float32
+    assert 0.05 < np.std(noisy - plain) < 0.2 and len({row.tobytes() for row in noisy - plain}) == 6
