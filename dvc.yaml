@@ -1,13 +1,16 @@
-# The PAVE loop as DVC stages. Each stage is one `pave-stage` command; its deps name the code it
-# runs (every pave_core/stages module it imports; checked by tests/test_dvc_pipeline.py) and its
-# params the params.yaml sections it reads, which are exactly what its config hash covers.
+# The PAVE loop as DVC stages. Each stage is one `pave-stage` command, run as `python -m stages.cli`
+# so that it imports the code of the workspace it runs in: a queued experiment's temp copy runs the
+# code it was queued with (the `pave-stage` entry point imports the editable install's checkout,
+# whatever it holds by then). Its deps name the code it runs (every pave_core/stages module it
+# imports; checked by tests/test_dvc_pipeline.py) and its params the params.yaml sections it reads,
+# which are exactly what its config hash covers.
 # Rounds: the per-round stages collect@r -> encode@r -> pool@r -> critic@r -> advantages@r ->
 # relabel@r -> actor@r -> evaluate@r iterate `foreach: ${round_ids}` (one entry per round, expanded
 # from `rounds` by hydra_plugins/pave_rounds) and name round r-1 through `${item.prev}`, so raising
 # `rounds` adds stages without touching earlier rounds. No per-round stage reads `rounds` itself.
 stages:
   collect_demo:
-    cmd: pave-stage collect --round 0
+    cmd: python -m stages.cli collect --round 0
     deps:
       - stages/collect.py
       - stages/common.py
@@ -29,7 +32,7 @@ stages:
   # The frozen encoder, prepared once: a seeded random init, a local folder, or the weights a
   # package ships (model.encoder_weights), with their source (package, version, sha256) recorded.
   weights:
-    cmd: pave-stage weights
+    cmd: python -m stages.cli weights
     deps:
       - stages/weights.py
       - stages/common.py
@@ -50,7 +53,7 @@ stages:
       - data/r0/weights
 
   encode_demo:
-    cmd: pave-stage encode --round 0
+    cmd: python -m stages.cli encode --round 0
     deps:
       - data/demo
       - data/r0/weights
@@ -75,7 +78,7 @@ stages:
       - data/r0/features
 
   base_actor:
-    cmd: pave-stage actor --round 0
+    cmd: python -m stages.cli actor --round 0
     deps:
       - data/r0/features
       - stages/actor.py
@@ -100,7 +103,7 @@ stages:
       - data/r0/actor
 
   pool_base:
-    cmd: pave-stage pool --round 0
+    cmd: python -m stages.cli pool --round 0
     deps:
       - stages/pool.py
       - stages/common.py
@@ -119,7 +122,7 @@ stages:
       - data/r0/pool
 
   evaluate_base:
-    cmd: pave-stage evaluate --round 0
+    cmd: python -m stages.cli evaluate --round 0
     deps:
       - data/r0/actor
       - stages/evaluate.py
@@ -160,7 +163,7 @@ stages:
   # The blind control every results table carries (the report's last success row): the base
   # actor's model, data and budget with its visual tokens zeroed, on the same held-out episodes.
   blind_actor:
-    cmd: pave-stage actor --round 0 --blind
+    cmd: python -m stages.cli actor --round 0 --blind
     deps:
       - data/r0/features
       - stages/actor.py
@@ -185,7 +188,7 @@ stages:
       - data/blind/actor
 
   evaluate_blind:
-    cmd: pave-stage evaluate --round 0 --blind
+    cmd: python -m stages.cli evaluate --round 0 --blind
     deps:
       - data/blind/actor
       - stages/evaluate.py
@@ -219,7 +222,7 @@ stages:
           cache: false
 
   robustness_base:
-    cmd: pave-stage robustness --round 0
+    cmd: python -m stages.cli robustness --round 0
     deps:
       - data/r0/actor
       - stages/robustness.py
@@ -254,7 +257,7 @@ stages:
   collect:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage collect --round ${key}
+      cmd: python -m stages.cli collect --round ${key}
       deps:
         - data/r${item.prev}/actor
         - stages/rollouts.py
@@ -282,7 +285,7 @@ stages:
   encode:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage encode --round ${key}
+      cmd: python -m stages.cli encode --round ${key}
       deps:
         - data/r${key}/rollouts
         - data/r0/features
@@ -309,7 +312,7 @@ stages:
   pool:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage pool --round ${key}
+      cmd: python -m stages.cli pool --round ${key}
       deps:
         - data/r${item.prev}/pool
         - data/r${key}/features
@@ -332,7 +335,7 @@ stages:
   critic:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage critic --round ${key}
+      cmd: python -m stages.cli critic --round ${key}
       deps:
         - data/r${key}/pool
         - data/r0/actor
@@ -362,7 +365,7 @@ stages:
   advantages:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage advantages --round ${key}
+      cmd: python -m stages.cli advantages --round ${key}
       deps:
         - data/r${key}/pool
         - data/r${key}/critic
@@ -395,7 +398,7 @@ stages:
   relabel:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage relabel --round ${key}
+      cmd: python -m stages.cli relabel --round ${key}
       deps:
         - data/r${key}/pool
         - data/r${key}/advantages
@@ -428,7 +431,7 @@ stages:
   actor:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage actor --round ${key}
+      cmd: python -m stages.cli actor --round ${key}
       deps:
         - data/r0/features
         - data/r0/actor
@@ -468,7 +471,7 @@ stages:
   evaluate:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage evaluate --round ${key}
+      cmd: python -m stages.cli evaluate --round ${key}
       deps:
         - data/r${key}/actor
         - data/r${item.prev}/success.json
@@ -510,7 +513,7 @@ stages:
   robustness:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage robustness --round ${key}
+      cmd: python -m stages.cli robustness --round ${key}
       deps:
         - data/r${key}/actor
         - stages/robustness.py
@@ -546,7 +549,7 @@ stages:
   conditions:
     foreach: ${round_ids}
     do:
-      cmd: pave-stage conditions --round ${key}
+      cmd: python -m stages.cli conditions --round ${key}
       deps:
         - data/r${key}/actor
         - data/r${key}/eval
@@ -585,7 +588,7 @@ stages:
   # The report of the last round: its deps are the last round's outputs only, so lowering
   # `rounds` reruns the report and nothing else (earlier rounds are read through the layout).
   report:
-    cmd: pave-stage report
+    cmd: python -m stages.cli report
     deps:
       - data/r${rounds}/eval
       - data/r${rounds}/media

@@ -6,6 +6,7 @@ import importlib
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -41,6 +42,18 @@ def _definition(stage):
 
 def test_every_stage_is_known_here():
     assert set(DVC_YAML["stages"]) == set(STAGES)
+
+
+def test_stages_run_the_code_of_the_workspace_they_run_in(tmp_path):
+    """A queued experiment runs in a temp copy of the workspace: `python -m stages.cli` imports
+    that copy's code, where the `pave-stage` entry point would import the editable install's
+    checkout as it is when the stage starts."""
+    assert all(_definition(stage)["cmd"].startswith("python -m stages.cli ") for stage in DVC_YAML["stages"])
+    for package in ("stages", "pave_core"):
+        shutil.copytree(ROOT / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__"))
+    where = subprocess.run([sys.executable, "-c", "import stages.cli, pave_core.config as c; print(c.__file__)"],
+                           cwd=tmp_path, capture_output=True, text=True, check=True).stdout.strip()
+    assert Path(where) == tmp_path / "pave_core/config.py"
 
 
 def test_only_the_rounds_schedule_drives_the_round_stages():
