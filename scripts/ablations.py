@@ -272,8 +272,9 @@ def _mean_of(values: list[float | None]) -> str:
 def tabulate_diagnostics(ablations: list[dict], runs: dict[str, dict], seeds: list[int], profile: str | None = None,
                          tags: Sequence[str | None] = (None,)) -> str:
     """Label diagnostics per round and task, means over seeds (data/r<R>/diagnostics.json)."""
-    lines = ["| experiment | round | task | seeds | successful pooled episodes | AUC A in-sample | AUC A cross-fit | "
-             "AUC V(s0) cross-fit | AUC positive label |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| experiment | round | task | seeds | successful pooled episodes | starts with both outcomes | "
+             "AUC A in-sample | AUC A cross-fit | AUC A within start (cross-fit) | AUC V(s0) cross-fit | "
+             "AUC positive label |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for ablation, tag, name in _variants(ablations, tags):
         runs_by_seed = {s: run for s in seeds if (run := runs.get(experiment_name(ablation, s, profile, tag)))}
         files = sorted({f for run in runs_by_seed.values() for f in run["metrics"] if f.endswith("/diagnostics.json")})
@@ -282,9 +283,13 @@ def tabulate_diagnostics(ablations: list[dict], runs: dict[str, dict], seeds: li
             for task in sorted({t for tasks in found.values() for t in tasks}):
                 rows = [tasks[task] for tasks in found.values() if task in tasks]
                 episodes = " / ".join(f"{d['successes']}/{d['episodes']}" for d in rows)
+                # diagnostics written before starts were counted have none: "—"
+                starts = " / ".join(f"{d['starts_with_both_outcomes']}/{d['starts']}" if "starts" in d else "—"
+                                    for d in rows)
                 lines.append(f"| {name} | {file.split('/')[1][1:]} | {task} | {', '.join(map(str, found))} | "
-                             f"{episodes} | " + " | ".join(_mean_of([d.get(k) for d in rows]) for k in (
-                                 "auc_advantage_in_sample", "auc_advantage_cross_fit", "auc_value_s0_cross_fit",
+                             f"{episodes} | {starts} | " + " | ".join(_mean_of([d.get(k) for d in rows]) for k in (
+                                 "auc_advantage_in_sample", "auc_advantage_cross_fit",
+                                 "auc_advantage_cross_fit_within_start", "auc_value_s0_cross_fit",
                                  "auc_positive_label")) + " |")
     return "\n".join(lines)
 

@@ -203,7 +203,11 @@ def test_conditions_and_diagnostics_tables_from_their_metrics():
     one_seed = "(1 seed: states paired, not clustered)"
     assert row == f"| e | 1 | 0 | 75.0 | 50.0 | 25.0 | +25.0 ± 25.0 {one_seed} | +50.0 ± 28.9 {one_seed} |"
     (row,) = ablations.tabulate_diagnostics([entry], runs, [0]).splitlines()[2:]
-    assert row == "| e | 1 | Lift | 0 | 3/4 | 0.50 | 0.90 | — | 0.75 |"
+    assert row == "| e | 1 | Lift | 0 | 3/4 | — | 0.50 | 0.90 | — | — | 0.75 |"  # written before starts were counted
+    runs["e-s0"]["metrics"]["data/r1/diagnostics.json"]["tasks"]["Lift"] |= {
+        "starts": 2, "starts_with_both_outcomes": 1, "auc_advantage_cross_fit_within_start": 0.25}
+    (row,) = ablations.tabulate_diagnostics([entry], runs, [0]).splitlines()[2:]
+    assert row == "| e | 1 | Lift | 0 | 3/4 | 1/2 | 0.50 | 0.90 | 0.25 | — | 0.75 |"
 
 
 def test_write_replaces_only_its_block_and_refuses_an_unknown_one(tmp_path):
