@@ -182,6 +182,7 @@ collect_rollouts:
   correct_after: 0
   correct_min_progress: 0.02
   # Std of Gaussian noise on every executed rollout action (exploration; recorded as executed).
+  # 0.1 ruined an evolve round: z-scored, it is huge on the dimensions the demos never move.
   action_noise: 0.0
   # Rollouts from each initial state, each with its own sampling noise (episodes_per_task in all):
   # above 1, one start carries both outcomes and only the advantage label tells its chunks apart.

@@ -135,7 +135,9 @@ class CollectRolloutsParams(_Section):
     action_noise: float = Field(default=0.0, ge=0.0, le=1.0, description=(
         "Std of Gaussian noise added to every executed rollout action (on the [-1, 1] action scale; "
         "seeded per episode), so attempts from one start can differ in outcome; the executed action is "
-        "what is recorded. Evaluation never adds it. 0 = the policy's own sampling only."))
+        "what is recorded. Evaluation never adds it. 0 = the policy's own sampling only. Caution: 0.1 on "
+        "the evolve profile ruined the round (docs/experiments.md): on dimensions the demos never move, "
+        "the z-scored noise is huge."))
     attempts_per_state: int = Field(default=1, ge=1, description=(
         "Rollouts from each initial state, each with its own sampling noise; episodes_per_task of them "
         "in all, from episodes_per_task / attempts_per_state states. Above 1, chunks from one start carry "
