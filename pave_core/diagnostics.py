@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
-from pave_core.episodes.splits import ATTEMPT_SUFFIX
+from pave_core.episodes.splits import episode_start
 from pave_core.stats import paired_difference
 
 CONDITION_USE_FILE = "condition_use.json"  # data/r<R>/: condition_use of the round's actor and the base
@@ -83,7 +83,7 @@ def advantage_diagnostics(advantages: pl.DataFrame) -> dict[str, dict]:
     the AUCs against episode success of the eligible chunks' in-sample and cross-fitted advantages
     (over all pairs, and within starts) and of each episode's V(s_0)."""
     result = {}
-    advantages = advantages.with_columns(start=pl.col("episode_id").str.replace(ATTEMPT_SUFFIX, ""))  # episode_start
+    advantages = advantages.with_columns(start=pl.col("episode_id").map_elements(episode_start, return_dtype=pl.String))
     for task in sorted(advantages["task"].unique().to_list()):
         rows = advantages.filter(pl.col("task") == task)
         episodes = rows.group_by("episode_id").agg(

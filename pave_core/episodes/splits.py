@@ -38,13 +38,13 @@ def episode_id(round: int, task: str, init_state_id: int, attempt: int = 0) -> s
     return f"r{round}-{task}-{init_state_id:07d}" + (f"-a{attempt}" if attempt else "")
 
 
-ATTEMPT_SUFFIX = r"-a[0-9]+$"  # what episode_id appends for attempt k > 0
+_ATTEMPT_SUFFIX = r"-a[0-9]+$"  # what episode_id appends for attempt k > 0
 
 
 def episode_start(episode_id: str) -> str:
     """The id of attempt 0 of the episode's initial state: what every attempt from that start
     shares (cross-fitting and standard errors treat them as one unit)."""
-    return re.sub(ATTEMPT_SUFFIX, "", episode_id)
+    return re.sub(_ATTEMPT_SUFFIX, "", episode_id)
 
 
 def split_of(init_state_id: int) -> str:
