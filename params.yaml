@@ -99,6 +99,7 @@ collect_rollouts:
   correct_after: 0
   correct_min_progress: 0.02
   action_noise: 0.0
+  action_noise_scale: spread
   attempts_per_state: 1
 critic:
   kind: distributional

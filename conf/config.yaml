@@ -181,9 +181,11 @@ collect_rollouts:
   # as `correction` steps, labelled positive (0 = off).
   correct_after: 0
   correct_min_progress: 0.02
-  # Std of Gaussian noise on every executed rollout action (exploration; recorded as executed).
-  # 0.1 ruined an evolve round: z-scored, it is huge on the dimensions the demos never move.
+  # Std of Gaussian noise on every executed rollout action (exploration; recorded as executed),
+  # per dimension in units of the acting actor's training-data std (spread) or of the [-1, 1]
+  # action scale (action: 0.1 ruined an evolve round, huge on the dimensions demos never move).
   action_noise: 0.0
+  action_noise_scale: spread
   # Rollouts from each initial state, each with its own sampling noise (episodes_per_task in all):
   # above 1, one start carries both outcomes and only the advantage label tells its chunks apart.
   attempts_per_state: 1

@@ -119,6 +119,9 @@ class CollectDemoParams(_Section):
 ACTION_CHUNK = 20
 
 
+ActionNoiseScale = Literal["spread", "action"]  # pave_core.policy.PolicyController
+
+
 class CollectRolloutsParams(_Section):
     episodes_per_task: int = Field(default=16, ge=1, le=100_000,
                                    description="New evolution episodes per task and round (paper: 96 in all).")
@@ -133,11 +136,15 @@ class CollectRolloutsParams(_Section):
     correct_min_progress: float = Field(default=0.02, gt=0.0, description=(
         "Rise of the shaped reward over its best so far that counts as progress for correct_after."))
     action_noise: float = Field(default=0.0, ge=0.0, le=1.0, description=(
-        "Std of Gaussian noise added to every executed rollout action (on the [-1, 1] action scale; "
-        "seeded per episode), so attempts from one start can differ in outcome; the executed action is "
-        "what is recorded. Evaluation never adds it. 0 = the policy's own sampling only. Caution: 0.1 on "
-        "the evolve profile ruined the round (docs/experiments.md): on dimensions the demos never move, "
-        "the z-scored noise is huge."))
+        "Std of Gaussian noise added to every executed rollout action, in the units action_noise_scale "
+        "names (seeded per episode), so attempts from one start can differ in outcome; the executed "
+        "action is what is recorded. Evaluation never adds it. 0 = the policy's own sampling only."))
+    action_noise_scale: ActionNoiseScale = Field(default="spread", description=(
+        "spread: each dimension's noise is action_noise times that dimension's std in the acting actor's "
+        "training data (its normaliser), so dimensions the demos hold still stay still; action: the same "
+        "std on every dimension of the [-1, 1] action scale. Caution: action 0.1 ruined an evolve round "
+        "(docs/experiments.md): on the rotation dimensions the demos never move, the z-scored noise the "
+        "next actor is trained on is ~100 std."))
     attempts_per_state: int = Field(default=1, ge=1, description=(
         "Rollouts from each initial state, each with its own sampling noise; episodes_per_task of them "
         "in all, from episodes_per_task / attempts_per_state states. Above 1, chunks from one start carry "

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from safetensors import safe_open
 
+from pave_core.config import ActionNoiseScale
 from pave_core.models.action_expert import euler_time_conditions
 from pave_core.models.actor import CONFIG_FILE, WEIGHTS_FILE, WorldActionActor, parameter_counts
 from pave_core.models.config import ActorConfig
@@ -100,6 +101,7 @@ class PolicySpec:
     device: str = "cpu"  # runtime.device and runtime.precision, resolved in each worker
     precision: str = "fp32"
     action_noise: float = 0.0  # exploration (collect_rollouts.action_noise); evaluation acts without
+    action_noise_scale: ActionNoiseScale = "spread"
     action_source = "policy"
 
     def build(self, task: str) -> "PolicyController":
@@ -107,7 +109,8 @@ class PolicySpec:
         stat = os.stat(Path(self.actor_dir) / WEIGHTS_FILE)
         policy = _shared_policy(self.actor_dir, (stat.st_ino, stat.st_mtime_ns, stat.st_size), self.condition,
                                 self.device, self.precision)
-        return PolicyController(policy, self.execute_steps, self.policy_version, self.seed, self.action_noise)
+        return PolicyController(policy, self.execute_steps, self.policy_version, self.seed, self.action_noise,
+                                self.action_noise_scale)
 
 
 @functools.lru_cache(maxsize=1)
@@ -122,9 +125,12 @@ class PolicyController:
     action_source = "policy"
 
     def __init__(self, policy: Policy, execute_steps: int, policy_version: str, seed: int,
-                 action_noise: float = 0.0) -> None:
+                 action_noise: float = 0.0, action_noise_scale: ActionNoiseScale = "spread") -> None:
         self.policy, self.seed, self.instruction = policy, seed, ""
         self.execute_steps, self.policy_version, self.action_noise = execute_steps, policy_version, action_noise
+        # per dimension: "spread" follows the training data's std, so the next actor's z-scored targets
+        # get noise of std action_noise on every dimension, not ~100 std on one the demos hold still
+        self._noise_std = action_noise * (policy.normalizer.action_std if action_noise_scale == "spread" else 1.0)
         self._queue: list[np.ndarray] = []
         self._noise = np.random.default_rng(0)
 
@@ -138,7 +144,7 @@ class PolicyController:
             self._queue = list(self.policy.act(observation, self.instruction)[: self.execute_steps])
         action = self._queue.pop(0)
         if self.action_noise:  # what is executed, and so recorded and trained on, is the perturbed action
-            action = action + self._noise.normal(0.0, self.action_noise, action.shape).astype(action.dtype)
+            action = action + (self._noise.standard_normal(action.shape) * self._noise_std).astype(action.dtype)
         return action
 
     def reads_images_next(self) -> bool:

@@ -5,6 +5,7 @@ import torch
 
 from pave_core import policy as policy_module
 from pave_core.models.actor import WEIGHTS_FILE
+from pave_core.normalizer import Normalizer
 from pave_core.policy import PolicyController, PolicySpec
 
 
@@ -13,6 +14,9 @@ class _ChunkPolicy:
 
     def __init__(self):
         self.generator, self.calls = torch.Generator(), 0
+        # the spread of each action dimension in training: the rotations (3-5) held still by the demos
+        self.normalizer = Normalizer(np.array([0.4, 0.1, 0.5, 1e-3, 1e-3, 1e-3, 0.9], np.float32),
+                                     np.zeros(7, np.float32), np.zeros(9, np.float32), np.ones(9, np.float32))
 
     def act(self, observation, instruction):
         self.calls += 1
@@ -47,8 +51,9 @@ def test_a_worker_loads_its_policy_once_for_every_task_and_again_for_a_new_check
 
 
 def test_action_noise_perturbs_each_executed_action_from_the_episode_seed():
-    def actions(noise, episode_seed):
-        controller = PolicyController(_ChunkPolicy(), execute_steps=3, policy_version="p", seed=0, action_noise=noise)
+    def actions(noise, episode_seed, scale="action"):
+        controller = PolicyController(_ChunkPolicy(), execute_steps=3, policy_version="p", seed=0,
+                                      action_noise=noise, action_noise_scale=scale)
         controller.reset(None, episode_seed=episode_seed, instruction="lift the red cube")
         return np.stack([controller.act(None) for _ in range(6)])
     plain = actions(0.0, 1)
@@ -57,3 +62,6 @@ def test_action_noise_perturbs_each_executed_action_from_the_episode_seed():
     np.testing.assert_array_equal(noisy, actions(0.1, 1))  # the same episode, the same noise
     assert not np.array_equal(noisy, actions(0.1, 2)) and noisy.dtype == np.float32
     assert 0.05 < np.std(noisy - plain) < 0.2 and len({row.tobytes() for row in noisy - plain}) == 6
+    # spread: the same draws, times each dimension's training std
+    spread = _ChunkPolicy().normalizer.action_std
+    np.testing.assert_allclose(actions(0.1, 1, "spread") - plain, (noisy - plain) * spread, atol=1e-6)
