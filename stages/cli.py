@@ -120,12 +120,14 @@ def report(params: Path = PARAMS) -> None:
 
 @app.command()
 @one_line_errors
-def plan(params: Path = PARAMS, rates: Path = typer.Option(Path("docs/rates.json"), help="measured rates")) -> None:
+def plan(workspace: Path = typer.Option(Path("."), help="a DVC workspace: its dvc.yaml and params.yaml decide "
+                                        "both the stages and their estimates (an experiment's temp copy, say)"),
+         rates: Path = typer.Option(Path("docs/rates.json"), help="measured rates")) -> None:
     """Print the stages `dvc repro` will run, their outputs and time estimates (`make run` does first)."""
     from pave_core.config import load_params
     from stages.plan import Rates, render_plan, stages_to_run
 
-    typer.echo(render_plan(stages_to_run(), load_params(params), Rates.load(rates)))
+    typer.echo(render_plan(stages_to_run(workspace), load_params(workspace / "params.yaml"), Rates.load(rates)))
 
 
 @app.command("rates")

@@ -15,6 +15,7 @@ has cores for.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import statistics
@@ -266,14 +267,15 @@ def stages_to_run(repo_dir: Path = Path(".")) -> list[tuple[str, list[str]]]:
     import networkx as nx
     from dvc.repo import Repo
 
-    repo = Repo(str(repo_dir))
-    graph = repo.index.graph  # edges point from a stage to the stages it depends on
-    changed = {name.split(":")[-1] for name in repo.status()}
-    to_run = {s for s in graph if s.addressing in changed}
-    for stage in list(to_run):
-        to_run |= nx.ancestors(graph, stage)
-    # dependencies first, in the depth-first order `dvc repro` walks the graph in
-    return [(s.addressing, [str(o) for o in s.outs]) for s in nx.dfs_postorder_nodes(graph) if s in to_run]
+    with contextlib.chdir(repo_dir):  # dvc names stages and outputs relative to the working directory
+        repo = Repo(".")
+        graph = repo.index.graph  # edges point from a stage to the stages it depends on
+        changed = {name.split(":")[-1] for name in repo.status()}
+        to_run = {s for s in graph if s.addressing in changed}
+        for stage in list(to_run):
+            to_run |= nx.ancestors(graph, stage)
+        # dependencies first, in the depth-first order `dvc repro` walks the graph in
+        return [(s.addressing, [str(o) for o in s.outs]) for s in nx.dfs_postorder_nodes(graph) if s in to_run]
 
 
 def render_plan(planned: list[tuple[str, list[str]]], params: Params, rates: Rates | None) -> str:

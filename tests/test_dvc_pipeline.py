@@ -215,3 +215,10 @@ def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tm
         assert shown.returncode == 0, shown.stdout + shown.stderr
     metrics = subprocess.run(["dvc", "metrics", "show"], cwd=work, env=env, capture_output=True, text=True).stdout
     assert all(f"data/{d}/metrics.json" in metrics for d in ("r1", "blind")) and "data/r1/robustness.json" in metrics
+    # the plan of another workspace: its dvc.yaml and params.yaml decide the stages and the estimates
+    subprocess.run(["pave-stage", "params", "--profile", "smoke", "--out", str(work / "params.yaml"), "rounds=3"],
+                   cwd=ROOT, env=env, capture_output=True, check=True)
+    planned = subprocess.run([sys.executable, "-m", "stages.cli", "plan", "--workspace", str(work)], cwd=ROOT,
+                             env=env, capture_output=True, text=True, timeout=300)
+    assert "3 rounds" in planned.stdout and "actor@3" in planned.stdout, planned.stdout + planned.stderr
+    assert "collect_demo" not in planned.stdout  # the base is up to date there
