@@ -8,11 +8,14 @@ and no test-time condition can move the policy (Table 8's gap closes). The base 
 saw a rollout label, is measured on the same chunks as the reference.
 
 The actor stage writes the same measurement into data/r<R>/condition_use.json every round;
-`measure` runs it on a checked-out experiment made before it did, into one JSON file of entries:
+`measure` runs it on a checked-out experiment made before it did, into one JSON file of entries;
+`table` reads such files and ablation snapshots (`scripts/ablations.py snapshot`), whose experiments
+carry the file their actor stages wrote:
 
     dvc exp apply NAME && dvc checkout      # in the workspace: its data/ holds round R's artifacts
     python scripts/condition_use.py measure --round 1 --name NAME --into docs/data/condition-use.json
-    python scripts/condition_use.py table --from docs/data/condition-use.json --write docs/results.md --block NAME
+    python scripts/condition_use.py table --from docs/data/condition-use.json docs/data/SNAPSHOT.json \
+        --write docs/results.md --block NAME
 """
 
 from __future__ import annotations
@@ -34,6 +37,17 @@ from docblocks import write_block  # noqa: E402
 
 def _fmt(value: float | None, digits: int = 3) -> str:
     return "—" if value is None else f"{value:.{digits}f}"
+
+
+def read_entries(path: Path) -> dict:
+    """A `measure` file's entries, or a snapshot's: each experiment's data/r<R>/condition_use.json
+    per round, as written by its actor stages."""
+    data = json.loads(path.read_text())
+    if "experiments" not in data:
+        return data
+    return {f"{name}" if len(files) == 1 else f"{name} ({file})": run["metrics"][file]
+            for name, run in data["experiments"].items()
+            for files in [sorted(f for f in run["metrics"] if f.endswith("/condition_use.json"))] for file in files}
 
 
 def table(measured: dict) -> str:
@@ -64,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     m.add_argument("--seed", type=int, default=0)
     m.add_argument("--threads", type=int, default=1)
     t = sub.add_parser("table", help="the markdown table of a JSON file's entries")
-    t.add_argument("--from", dest="source", type=Path, required=True)
+    t.add_argument("--from", dest="sources", type=Path, nargs="+", required=True,
+                   help="measure files and ablation snapshots")
     t.add_argument("--write", type=Path, help="write it into this file's generated block (--block)")
     t.add_argument("--block")
     args = parser.parse_args(argv)
@@ -83,14 +98,14 @@ def main(argv: list[str] | None = None) -> int:
         tmp.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
         tmp.replace(args.into)  # a killed run leaves the previous file whole
         return 0
-    body = table(json.loads(args.source.read_text()))
+    body = table({name: entry for source in args.sources for name, entry in read_entries(source).items()})
     if args.write is None:
         print(body)
         return 0
     if not args.block:
         parser.error("--write needs --block")
-    command = ["python", "scripts/condition_use.py", "table", "--from", str(args.source), "--write", str(args.write),
-               "--block", args.block]
+    command = ["python", "scripts/condition_use.py", "table", "--from", *map(str, args.sources), "--write",
+               str(args.write), "--block", args.block]
     write_block(args.write, args.block, command, body)
     return 0
 
