@@ -45,9 +45,12 @@ def read_entries(path: Path) -> dict:
     data = json.loads(path.read_text())
     if "experiments" not in data:
         return data
-    return {f"{name}" if len(files) == 1 else f"{name} ({file})": run["metrics"][file]
-            for name, run in data["experiments"].items()
-            for files in [sorted(f for f in run["metrics"] if f.endswith("/condition_use.json"))] for file in files}
+    entries = {}
+    for name, run in data["experiments"].items():
+        files = sorted(f for f in run["metrics"] if f.endswith("/condition_use.json"))
+        for file in files:  # an experiment of several rounds: one entry per round, named by its file
+            entries[name if len(files) == 1 else f"{name} ({file})"] = run["metrics"][file]
+    return entries
 
 
 def table(measured: dict) -> str:
