@@ -100,6 +100,7 @@ collect_rollouts:
   correct_min_progress: 0.02
   action_noise: 0.0
   action_noise_scale: spread
+  action_noise_hold: step
   attempts_per_state: 1
 critic:
   kind: distributional

@@ -186,6 +186,9 @@ collect_rollouts:
   # action scale (action: 0.1 ruined an evolve round, huge on the dimensions demos never move).
   action_noise: 0.0
   action_noise_scale: spread
+  # step: a fresh draw per executed action; chunk: one draw per sampled chunk, held over its steps
+  # (a drift the advantage can rank, not jitter that averages out).
+  action_noise_hold: step
   # Rollouts from each initial state, each with its own sampling noise (episodes_per_task in all):
   # above 1, one start carries both outcomes and only the advantage label tells its chunks apart.
   attempts_per_state: 1

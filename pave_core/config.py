@@ -120,6 +120,7 @@ ACTION_CHUNK = 20
 
 
 ActionNoiseScale = Literal["spread", "action"]  # pave_core.policy.PolicyController
+ActionNoiseHold = Literal["step", "chunk"]
 
 
 class CollectRolloutsParams(_Section):
@@ -145,6 +146,11 @@ class CollectRolloutsParams(_Section):
         "std on every dimension of the [-1, 1] action scale. Caution: action 0.1 ruined an evolve round "
         "(docs/experiments.md): on the rotation dimensions the demos never move, the z-scored noise the "
         "next actor is trained on is ~100 std."))
+    action_noise_hold: ActionNoiseHold = Field(default="step", description=(
+        "step: a fresh draw for every executed action (white noise); chunk: one draw per sampled chunk, "
+        "held over its executed steps, so attempts differ by a drift over the chunk (about "
+        "execute_steps times larger in displacement than white noise of the same std) that the "
+        "advantage can tell apart, not by jitter that averages out."))
     attempts_per_state: int = Field(default=1, ge=1, description=(
         "Rollouts from each initial state, each with its own sampling noise; episodes_per_task of them "
         "in all, from episodes_per_task / attempts_per_state states. Above 1, chunks from one start carry "

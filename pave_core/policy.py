@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from safetensors import safe_open
 
-from pave_core.config import ActionNoiseScale
+from pave_core.config import ActionNoiseHold, ActionNoiseScale
 from pave_core.models.action_expert import euler_time_conditions
 from pave_core.models.actor import CONFIG_FILE, WEIGHTS_FILE, WorldActionActor, parameter_counts
 from pave_core.models.config import ActorConfig
@@ -102,6 +102,7 @@ class PolicySpec:
     precision: str = "fp32"
     action_noise: float = 0.0  # exploration (collect_rollouts.action_noise); evaluation acts without
     action_noise_scale: ActionNoiseScale = "spread"
+    action_noise_hold: ActionNoiseHold = "step"
     action_source = "policy"
 
     def build(self, task: str) -> "PolicyController":
@@ -110,7 +111,7 @@ class PolicySpec:
         policy = _shared_policy(self.actor_dir, (stat.st_ino, stat.st_mtime_ns, stat.st_size), self.condition,
                                 self.device, self.precision)
         return PolicyController(policy, self.execute_steps, self.policy_version, self.seed, self.action_noise,
-                                self.action_noise_scale)
+                                self.action_noise_scale, self.action_noise_hold)
 
 
 @functools.lru_cache(maxsize=1)
@@ -125,14 +126,17 @@ class PolicyController:
     action_source = "policy"
 
     def __init__(self, policy: Policy, execute_steps: int, policy_version: str, seed: int,
-                 action_noise: float = 0.0, action_noise_scale: ActionNoiseScale = "spread") -> None:
+                 action_noise: float = 0.0, action_noise_scale: ActionNoiseScale = "spread",
+                 action_noise_hold: ActionNoiseHold = "step") -> None:
         self.policy, self.seed, self.instruction = policy, seed, ""
         self.execute_steps, self.policy_version, self.action_noise = execute_steps, policy_version, action_noise
         # per dimension: "spread" follows the training data's std, so the next actor's z-scored targets
         # get noise of std action_noise on every dimension, not ~100 std on one the demos hold still
         self._noise_std = action_noise * (policy.normalizer.action_std if action_noise_scale == "spread" else 1.0)
+        self.action_noise_hold = action_noise_hold
         self._queue: list[np.ndarray] = []
         self._noise = np.random.default_rng(0)
+        self._held_noise: np.ndarray | None = None
 
     def reset(self, observation, episode_seed: int, instruction: str) -> None:
         self._queue, self.instruction = [], instruction
@@ -140,12 +144,15 @@ class PolicyController:
         self._noise = np.random.default_rng([self.seed, episode_seed])  # apart from the flow noise's stream
 
     def act(self, observation) -> np.ndarray:
-        if not self._queue:
+        new_chunk = not self._queue
+        if new_chunk:
             self._queue = list(self.policy.act(observation, self.instruction)[: self.execute_steps])
         action = self._queue.pop(0)
-        if self.action_noise:  # what is executed, and so recorded and trained on, is the perturbed action
-            action = action + (self._noise.standard_normal(action.shape) * self._noise_std).astype(action.dtype)
-        return action
+        if not self.action_noise:
+            return action
+        if new_chunk or self.action_noise_hold == "step":
+            self._held_noise = (self._noise.standard_normal(action.shape) * self._noise_std).astype(action.dtype)
+        return action + self._held_noise  # what is executed, and so recorded and trained on, is the perturbed action
 
     def reads_images_next(self) -> bool:
         return not self._queue  # the next act samples a new chunk from its observation

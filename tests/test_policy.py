@@ -51,9 +51,9 @@ def test_a_worker_loads_its_policy_once_for_every_task_and_again_for_a_new_check
 
 
 def test_action_noise_perturbs_each_executed_action_from_the_episode_seed():
-    def actions(noise, episode_seed, scale="action"):
+    def actions(noise, episode_seed, scale="action", hold="step"):
         controller = PolicyController(_ChunkPolicy(), execute_steps=3, policy_version="p", seed=0,
-                                      action_noise=noise, action_noise_scale=scale)
+                                      action_noise=noise, action_noise_scale=scale, action_noise_hold=hold)
         controller.reset(None, episode_seed=episode_seed, instruction="lift the red cube")
         return np.stack([controller.act(None) for _ in range(6)])
     plain = actions(0.0, 1)
@@ -65,3 +65,6 @@ def test_action_noise_perturbs_each_executed_action_from_the_episode_seed():
     # spread: the same draws, times each dimension's training std
     spread = _ChunkPolicy().normalizer.action_std
     np.testing.assert_allclose(actions(0.1, 1, "spread") - plain, (noisy - plain) * spread, atol=1e-6)
+    # chunk: the stream's first draws, one per sampled chunk, held over its three executed steps
+    held = actions(0.1, 1, hold="chunk") - plain
+    np.testing.assert_allclose(held, np.repeat((noisy - plain)[:2], 3, axis=0), atol=1e-6)
