@@ -148,9 +148,9 @@ class CollectRolloutsParams(_Section):
         "next actor is trained on is ~100 std."))
     action_noise_hold: ActionNoiseHold = Field(default="step", description=(
         "step: a fresh draw for every executed action (white noise); chunk: one draw per sampled chunk, "
-        "held over its executed steps, so attempts differ by a drift over the chunk (about "
-        "execute_steps times larger in displacement than white noise of the same std) that the "
-        "advantage can tell apart, not by jitter that averages out."))
+        "held over its executed steps, so attempts differ by a drift over the chunk (sqrt(execute_steps) "
+        "times the displacement of white noise of the same std) that the advantage can tell apart, "
+        "not by jitter that averages out."))
     attempts_per_state: int = Field(default=1, ge=1, description=(
         "Rollouts from each initial state, each with its own sampling noise; episodes_per_task of them "
         "in all, from episodes_per_task / attempts_per_state states. Above 1, chunks from one start carry "
