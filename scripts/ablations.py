@@ -2,7 +2,7 @@
 (conf/ablations.yaml).
 
     python scripts/ablations.py queue --set core --seeds 0 1 2      # dvc exp run --queue ... per entry x seed
-    dvc queue start -j 2                                            # run them
+    python scripts/ablations.py drain -j 2                          # run them, two at a time
     python scripts/ablations.py tabulate --set core                 # from `dvc exp show --json`
     python scripts/ablations.py snapshot --set core --out docs/data/core.json   # what a table is made from
     python scripts/ablations.py tabulate --set core --from docs/data/core.json --write docs/results.md --block core
@@ -15,6 +15,9 @@ named `NAME-dev-sN`; held-out rows come only from experiments queued without it 
 A seed sets every trained part's seed (actor, critic, rollout noise); the frozen parts
 (model.init_seed), the demonstrations and the evaluation states are shared by all seeds.
 `--tag TAG` puts TAG in every name (`full-rounds3-s1`), so runs under other settings coexist.
+`drain -j N` is `dvc queue start -j N` that lasts: DVC's workers can exit with tasks still queued
+(treeverse/dvc#10562), so it polls `dvc queue status`, starts workers while fewer than N tasks run,
+prints each change and returns when nothing is queued or running (non-zero if a task failed).
 
 Tables: a row's mean is over seeds (± their sample standard deviation) with each seed's mean;
 per task, the success pooled over seeds with its 95% Wilson interval. `--against NAME` adds the
@@ -34,6 +37,7 @@ import math
 import statistics
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -301,6 +305,56 @@ def _exp_show(commits: int) -> dict[str, dict]:
     return experiments(json.loads(shown))
 
 
+def queue_state(status_text: str) -> dict[str, list[str]]:
+    """`dvc queue status`'s tasks by status (Queued, Running, Success, Failed), each a list of names
+    (the task id where it has none), read by the columns of its header."""
+    state: dict[str, list[str]] = {}
+    lines = status_text.splitlines()
+    header = next((line for line in lines if line.split()[:2] == ["Task", "Name"]), None)
+    if header is None:
+        return state
+    name_at, created_at = header.index("Name"), header.index("Created")
+    for line in lines[lines.index(header) + 1:]:
+        words = line.split()
+        if words and words[-1] in ("Queued", "Running", "Success", "Failed"):
+            state.setdefault(words[-1], []).append(line[name_at:created_at].strip() or words[0])
+    return state
+
+
+def _dvc_queue_status() -> str:
+    return subprocess.run(["dvc", "queue", "status"], check=True, capture_output=True, text=True).stdout
+
+
+def _dvc_queue_start(workers: int) -> None:
+    subprocess.run(["dvc", "queue", "start", "-j", str(workers)], check=True, capture_output=True)
+
+
+def drain(jobs: int, poll_s: float = 60.0, status=_dvc_queue_status, start=_dvc_queue_start, sleep=time.sleep,
+          say=lambda line: print(line, flush=True)) -> int:
+    """Run the queue until nothing is queued or running, ``jobs`` tasks at a time; 1 if a task that
+    was queued or running when it began failed. A start is followed by a full poll before the next
+    count, so a worker that has not yet picked its task up is not doubled."""
+    before = queue_state(status())
+    watched = set(before.get("Queued", [])) | set(before.get("Running", []))
+    shown = None
+    while True:
+        state = queue_state(status())
+        queued, running = state.get("Queued", []), state.get("Running", [])
+        line = f"{len(running)} running ({', '.join(running) or '-'}), {len(queued)} queued"
+        if line != shown:
+            say(f"[{time.strftime('%H:%M:%S')}] {line}")
+            shown = line
+        if not queued and not running:
+            failed = sorted(watched & set(state.get("Failed", [])))
+            if failed:
+                say(f"failed: {', '.join(failed)} (dvc queue logs NAME)")
+            return 1 if failed else 0
+        if queued and len(running) < jobs:
+            start(min(jobs - len(running), len(queued)))
+        watched |= set(queued)
+        sleep(poll_s)
+
+
 def merged_snapshots(paths: list[Path]) -> dict[str, dict]:
     """The experiments of several snapshots (made on different commits or machines) as one table's
     source; a name that two of them record differently is refused."""
@@ -330,6 +384,9 @@ def main(argv: list[str] | None = None) -> int:
         if name != "queue":
             p.add_argument("--commits", type=int, default=1,
                            help="read the experiments queued on the last N commits (1: the checked-out one)")
+    drainer = sub.add_parser("drain", help="run the queued experiments to the end, -j at a time")
+    drainer.add_argument("-j", "--jobs", type=int, default=2, help="tasks at a time (2 on a 2-core machine)")
+    drainer.add_argument("--poll", type=float, default=60.0, help="seconds between looks at the queue")
     queue, snapshot, table = (sub.choices[n] for n in ("queue", "snapshot", "tabulate"))
     queue.add_argument("--target", action="append", default=[],
                        help="only this dvc stage and its upstream, e.g. evaluate_base")
@@ -350,6 +407,8 @@ def main(argv: list[str] | None = None) -> int:
     table.add_argument("--write", type=Path, help="write the table into this file's generated block --block")
     table.add_argument("--block", help="the block of --write to replace")
     args = parser.parse_args(argv)
+    if args.command == "drain":
+        return drain(args.jobs, args.poll)
     ablations = load_ablations(args.set, args.only)
     if args.command == "queue":
         for command in queue_commands(ablations, args.seeds, args.target, args.profile, args.setting, args.tag,

@@ -234,3 +234,49 @@ def test_tabulate_reads_several_snapshots_and_refuses_two_records_of_one_name(tm
     two.write_text(json.dumps({"experiments": {first: {**runs[first], "metrics": {}}}}))
     with pytest.raises(SystemExit, match=f"{two}: experiment {first} differs"):
         ablations.merged_snapshots([one, two])
+
+
+STATUS = """Task     Name                                  Created       Status
+981add8  evolve-oracle-labels-dev-s1           11:22 PM      Running
+90b8ed2  enc-fm-local-s1                       Sep 19, 2024  Queued
+5f333a5                                        11:31 PM      Queued
+8c6cc5b  evolve-full-dev-s0                    05:58 PM      Failed
+
+Worker status: 0 active, 0 idle
+"""
+
+
+def test_queue_state_reads_names_by_the_header_columns():
+    assert ablations.queue_state(STATUS) == {"Running": ["evolve-oracle-labels-dev-s1"],
+                                             "Queued": ["enc-fm-local-s1", "5f333a5"],
+                                             "Failed": ["evolve-full-dev-s0"]}
+    assert ablations.queue_state("") == {}
+
+
+def test_drain_restarts_workers_that_exit_with_tasks_queued_and_reports_a_failure():
+    row = "{id:<9}{name:<14}11:22 PM  {status}"
+    header = "Task     Name          Created   Status"
+
+    def status_text(*rows):
+        return "\n".join([header, *(row.format(id=f"t{i}", name=n, status=s) for i, (n, s) in enumerate(rows))])
+
+    old_failure = ("old", "Failed")  # failed before drain began: not this drain's failure
+    polls = iter([
+        status_text(old_failure, ("a", "Queued"), ("b", "Queued"), ("c", "Queued")),  # the first look
+        status_text(old_failure, ("a", "Queued"), ("b", "Queued"), ("c", "Queued")),  # start 2 workers
+        status_text(old_failure, ("a", "Running"), ("b", "Running"), ("c", "Queued")),  # 2 running: no start
+        status_text(old_failure, ("a", "Success"), ("b", "Success"), ("c", "Queued")),  # workers gone: start 1
+        status_text(old_failure, ("a", "Success"), ("b", "Success"), ("c", "Failed")),
+    ])
+    starts, said = [], []
+    code = ablations.drain(2, status=lambda: next(polls), start=starts.append, sleep=lambda s: None,
+                           say=said.append)
+    assert starts == [2, 1]
+    assert code == 1 and said[-1].startswith("failed: c ")
+    assert any("2 running (a, b), 1 queued" in line for line in said)
+
+
+def test_drain_returns_zero_when_everything_it_ran_succeeded():
+    done = "Task  Name  Created  Status\nt1    a     11:22 PM  Success\nt0    old   11:20 PM  Failed\n"
+    assert ablations.drain(2, status=lambda: done, start=lambda n: pytest.fail("nothing to start"),
+                           sleep=lambda s: None, say=lambda line: None) == 0
