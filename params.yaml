@@ -120,6 +120,7 @@ relabel:
   top_fraction: 0.3
   mode: critic
   label_without_outcome_variance: false
+  demo_label: null
 evolve:
   demo_share: 0.75
   steps: 6000

@@ -37,6 +37,12 @@ controls:
     set: [relabel.mode=oracle]
     rows: {last: "oracle labels: chunks of successful episodes positive (the ceiling of a critic)"}
 extended:
+  - name: demos-null
+    set: ["relabel.demo_label='null'"]
+    rows: {last: "demonstrations null in the rounds: 'positive' means rollout chunks that did well"}
+  - name: oracle-demos-null
+    set: [relabel.mode=oracle, "relabel.demo_label='null'"]
+    rows: {last: "oracle labels, demonstrations null in the rounds"}
   - name: fm-mh
     set: [actor.lambda_local=0]
     rows:

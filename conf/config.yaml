@@ -228,6 +228,9 @@ relabel:
   # false: a task whose pooled episodes all had one outcome is trained under null (its critic
   # targets depend on t alone, so a ranking would be noise), with a warning.
   label_without_outcome_variance: false
+  # The demonstrations' condition in a round; null keeps the mode's (critic, oracle: positive, the
+  # paper's; BC controls: null). 'null' is an ablation (conf/ablations.yaml: demos-null).
+  demo_label: null
 
 evolve:
   # Share of every actor batch drawn from demonstrations in rounds >= 1 (paper: 3:1 = 0.75).

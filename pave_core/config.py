@@ -211,6 +211,11 @@ class RelabelParams(_Section):
         "Rank a task's chunks even when every pooled episode of it had the same outcome. Off: such a "
         "task's chunks are trained under null (its critic targets depend on t alone, so a ranking "
         "would be critic noise), with a warning."))
+    demo_label: Literal["positive", "null"] | None = Field(default=None, description=(
+        "Condition of the demonstrations' chunks in a round's training set; null keeps the mode's own "
+        "(critic and oracle: positive, the paper's; the BC controls: null). 'null' under critic or oracle "
+        "is an ablation: with every demonstration positive, 'positive' can come to mean 'demonstration' "
+        "rather than 'a rollout chunk that did well' (docs/experiments.md)."))
 
 
 class EvolveActorParams(_Section):

@@ -104,7 +104,8 @@ def advantage_table(frames: pa.Table, values: dict[str, np.ndarray], task_horizo
 
 
 def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table | None = None,
-                mode: str = "critic", rank_without_variance: bool = False) -> tuple[pa.Table, list[str]]:
+                mode: str = "critic", rank_without_variance: bool = False,
+                demo_label: str | None = None) -> tuple[pa.Table, list[str]]:
     """Labels of the pool's chunks, then of the expert demonstrations (see the module docstring for
     what each label trains). ``mode``:
 
@@ -117,6 +118,8 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
       episodes and corrections ``null``, of failed episodes untrained (None); demos ``null``.
     - ``oracle`` (the ceiling of any critic): eligible policy chunks of successful episodes
       positive, of failed ones negative; corrections and demonstrations positive.
+
+    ``demo_label`` overrides the demonstrations' label of the mode (``positive`` or ``null``).
     """
     tasks = np.asarray(advantages["task"].to_pylist())
     advantage = advantages["advantage"].to_numpy()
@@ -160,7 +163,7 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
         "advantage": advantages["advantage"], "label": pa.array(labels.tolist(), pa.string()),
         "source": pa.array([_LABEL_SOURCE[s] for s in source], pa.string())}, schema=LABELS_SCHEMA)
     if demo_rows is not None and demo_rows.num_rows:
-        demo_label = "null" if mode in ("unlabelled", "success_filtered") else POSITIVE
+        demo_label = demo_label or ("null" if mode in ("unlabelled", "success_filtered") else POSITIVE)
         experts = pa.table({
             "episode_id": demo_rows["episode_id"], "task": demo_rows["task"], "t": demo_rows["t"],
             "advantage": pa.nulls(demo_rows.num_rows, pa.float64()),

@@ -39,7 +39,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
                                          pc.equal(demo_frames["outcome"], "success")))
     hp = params.relabel
     labels, warnings = label_table(table, hp.top_fraction, experts, mode=hp.mode,
-                                   rank_without_variance=hp.label_without_outcome_variance)
+                                   rank_without_variance=hp.label_without_outcome_variance, demo_label=hp.demo_label)
     for warning in warnings:
         print(f"warning: {warning}")
     outcomes = dict(zip(table["episode_id"].to_pylist(), table["outcome"].to_pylist()))

@@ -97,6 +97,8 @@ def test_control_modes_label_the_same_chunks_differently():
     assert modes["unlabelled"] == [None if label is None else "null" for label in critic]
     assert modes["success_filtered"] == ["null", "null", "null", None, None, None, None, "null"]
     assert modes["oracle"] == ["positive"] * 3 + [None] + ["negative"] * 2 + [None, "positive"]
+    demos_null = [r["label"] for r in label_table(table, 0.3, EXPERTS, mode="oracle", demo_label="null")[0].to_pylist()]
+    assert demos_null == modes["oracle"][:-1] + ["null"]
 
 
 def test_a_task_without_outcome_variance_is_trained_under_null_unless_asked():
