@@ -326,7 +326,9 @@ def _dvc_queue_status() -> str:
 
 
 def _dvc_queue_start(workers: int) -> None:
-    subprocess.run(["dvc", "queue", "start", "-j", str(workers)], check=True, capture_output=True)
+    """Workers 1..``workers`` alive (`dvc queue start -j N` spawns only the missing ones). Not through
+    a pipe: the workers inherit it and keep it open, so reading it to the end would wait for them."""
+    subprocess.run(["dvc", "queue", "start", "-j", str(workers)], check=True, stdout=subprocess.DEVNULL)
 
 
 def drain(jobs: int, poll_s: float = 60.0, status=_dvc_queue_status, start=_dvc_queue_start, sleep=time.sleep,
@@ -350,7 +352,7 @@ def drain(jobs: int, poll_s: float = 60.0, status=_dvc_queue_status, start=_dvc_
                 say(f"failed: {', '.join(failed)} (dvc queue logs NAME)")
             return 1 if failed else 0
         if queued and len(running) < jobs:
-            start(min(jobs - len(running), len(queued)))
+            start(jobs)  # DVC spawns whichever of workers 1..jobs is not alive
         watched |= set(queued)
         sleep(poll_s)
 

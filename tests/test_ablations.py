@@ -3,7 +3,9 @@
 import copy
 import importlib.util
 import json
+import os
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -265,13 +267,13 @@ def test_drain_restarts_workers_that_exit_with_tasks_queued_and_reports_a_failur
         status_text(old_failure, ("a", "Queued"), ("b", "Queued"), ("c", "Queued")),  # the first look
         status_text(old_failure, ("a", "Queued"), ("b", "Queued"), ("c", "Queued")),  # start 2 workers
         status_text(old_failure, ("a", "Running"), ("b", "Running"), ("c", "Queued")),  # 2 running: no start
-        status_text(old_failure, ("a", "Success"), ("b", "Success"), ("c", "Queued")),  # workers gone: start 1
+        status_text(old_failure, ("a", "Success"), ("b", "Success"), ("c", "Queued")),  # workers gone: start
         status_text(old_failure, ("a", "Success"), ("b", "Success"), ("c", "Failed")),
     ])
     starts, said = [], []
     code = ablations.drain(2, status=lambda: next(polls), start=starts.append, sleep=lambda s: None,
                            say=said.append)
-    assert starts == [2, 1]
+    assert starts == [2, 2]
     assert code == 1 and said[-1].startswith("failed: c ")
     assert any("2 running (a, b), 1 queued" in line for line in said)
 
@@ -280,3 +282,14 @@ def test_drain_returns_zero_when_everything_it_ran_succeeded():
     done = "Task  Name  Created  Status\nt1    a     11:22 PM  Success\nt0    old   11:20 PM  Failed\n"
     assert ablations.drain(2, status=lambda: done, start=lambda n: pytest.fail("nothing to start"),
                            sleep=lambda s: None, say=lambda line: None) == 0
+
+
+def test_starting_workers_does_not_wait_for_them(tmp_path, monkeypatch):
+    # a `dvc` whose worker outlives it holding the stdout it inherited, as `dvc queue start` does
+    fake = tmp_path / "dvc"
+    fake.write_text("#!/bin/sh\nsleep 60 &\necho started\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    began = time.monotonic()
+    ablations._dvc_queue_start(2)
+    assert time.monotonic() - began < 30
