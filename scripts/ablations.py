@@ -336,12 +336,12 @@ def drain(jobs: int, poll_s: float = 60.0, status=_dvc_queue_status, start=_dvc_
     """Run the queue until nothing is queued or running, ``jobs`` tasks at a time; 1 if a task that
     was queued or running when it began failed. A start is followed by a full poll before the next
     count, so a worker that has not yet picked its task up is not doubled."""
-    before = queue_state(status())
-    watched = set(before.get("Queued", [])) | set(before.get("Running", []))
+    watched: set[str] = set()  # the tasks this drain saw queued or running: the failures it answers for
     shown = None
     while True:
         state = queue_state(status())
         queued, running = state.get("Queued", []), state.get("Running", [])
+        watched |= set(queued) | set(running)
         line = f"{len(running)} running ({', '.join(running) or '-'}), {len(queued)} queued"
         if line != shown:
             say(f"[{time.strftime('%H:%M:%S')}] {line}")
@@ -353,7 +353,6 @@ def drain(jobs: int, poll_s: float = 60.0, status=_dvc_queue_status, start=_dvc_
             return 1 if failed else 0
         if queued and len(running) < jobs:
             start(jobs)  # DVC spawns whichever of workers 1..jobs is not alive
-        watched |= set(queued)
         sleep(poll_s)
 
 

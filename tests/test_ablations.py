@@ -264,7 +264,6 @@ def test_drain_restarts_workers_that_exit_with_tasks_queued_and_reports_a_failur
 
     old_failure = ("old", "Failed")  # failed before drain began: not this drain's failure
     polls = iter([
-        status_text(old_failure, ("a", "Queued"), ("b", "Queued"), ("c", "Queued")),  # the first look
         status_text(old_failure, ("a", "Queued"), ("b", "Queued"), ("c", "Queued")),  # start 2 workers
         status_text(old_failure, ("a", "Running"), ("b", "Running"), ("c", "Queued")),  # 2 running: no start
         status_text(old_failure, ("a", "Success"), ("b", "Success"), ("c", "Queued")),  # workers gone: start
