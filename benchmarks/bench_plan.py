@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 
 from pave_core.config import load_params
-from stages.plan import Rates, estimate, read_timings, stage_spans
+from stages.plan import Rates, estimates_against_measured, read_timings
 
 from results_file import write_results
 
@@ -28,22 +28,15 @@ def main() -> None:
     rates = Rates.load(args.rates)
     if rates is None:
         raise SystemExit(f"{args.rates}: missing (`pave-stage rates` writes it)")
-    params = load_params(args.run / "params.yaml")
-    stages = {stage: {"estimate_s": round(estimate(stage, params, rates), 1), "measured_s": round(seconds, 1)}
-              for stage, seconds in stage_spans(read_timings(args.run / "data")).items()}
-    for row in stages.values():
-        row["estimate_over_measured"] = round(row["estimate_s"] / row["measured_s"], 2)
-    total_estimate = sum(row["estimate_s"] for row in stages.values())
-    total_measured = sum(row["measured_s"] for row in stages.values())
-    for stage, row in stages.items():
+    rows, total = estimates_against_measured(load_params(args.run / "params.yaml"), read_timings(args.run / "data"),
+                                             rates)
+    for stage, row in {**rows, "total": total}.items():
         print(f"{stage:<18} estimate {row['estimate_s']:>8.0f} s  measured {row['measured_s']:>8.0f} s  "
               f"{row['estimate_over_measured']:.2f}x")
-    print(f"{'total':<18} estimate {total_estimate:>8.0f} s  measured {total_measured:>8.0f} s  "
-          f"{total_estimate / total_measured:.2f}x")
     write_results(args.out, {"run": str(args.run), "rates": str(args.rates), "cpu_count": os.cpu_count(),
-                             "stages": stages, "total_estimate_s": round(total_estimate, 1),
-                             "total_measured_s": round(total_measured, 1),
-                             "total_estimate_over_measured": round(total_estimate / total_measured, 2)})
+                             "stages": rows, "total_estimate_s": total["estimate_s"],
+                             "total_measured_s": total["measured_s"],
+                             "total_estimate_over_measured": total["estimate_over_measured"]})
 
 
 if __name__ == "__main__":

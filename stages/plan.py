@@ -210,6 +210,17 @@ def stage_spans(records: list[dict]) -> dict[str, float]:
     return spans
 
 
+def estimates_against_measured(params: Params, records: list[dict], rates: Rates) -> tuple[dict, dict]:
+    """How close the plan comes: per stage a run timed (``records``, read_timings) its estimate under
+    the run's ``params`` against its measured span (stage_spans), with their ratio; and the totals."""
+    def row(estimate_s: float, measured_s: float) -> dict[str, float]:
+        return {"estimate_s": round(estimate_s, 1), "measured_s": round(measured_s, 1),
+                "estimate_over_measured": round(estimate_s / measured_s, 2)}
+
+    rows = {stage: row(estimate(stage, params, rates), seconds) for stage, seconds in stage_spans(records).items()}
+    return rows, row(sum(r["estimate_s"] for r in rows.values()), sum(r["measured_s"] for r in rows.values()))
+
+
 def fit_line(points: list[tuple[float, float]], fixed_floor: float) -> tuple[float, float]:
     """(fixed, per unit) of seconds = fixed + per_unit x work over a kind's stages. Stages of two or
     more sizes (a smoke run and a full one) separate the two by least squares; stages of one size
