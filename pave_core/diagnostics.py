@@ -130,6 +130,16 @@ def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str]) -> dict[st
     return result
 
 
+def at_most_per_group(groups: np.ndarray, cap: int, seed: int) -> np.ndarray:
+    """Sorted indices into ``groups`` that keep every entry of a group of at most ``cap`` and
+    ``cap`` entries drawn with ``seed`` of a larger one: condition_use's means need hundreds of
+    chunks per stratum and label, not the tens of thousands of a 3-task run's demonstrations."""
+    groups, rng = np.asarray(groups), np.random.default_rng(seed)
+    kept = [np.flatnonzero(groups == group) for group in sorted(set(groups.tolist()))]
+    kept = [members if len(members) <= cap else rng.choice(members, cap, replace=False) for members in kept]
+    return np.sort(np.concatenate(kept)) if kept else np.zeros(0, dtype=np.int64)
+
+
 FLIPPED = {"positive": "negative", "negative": "positive"}
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from pave_core.artifacts import Artifact, open_artifact, write_bytes_atomic
-from pave_core.diagnostics import CONDITION_USE_FILE, condition_use
+from pave_core.diagnostics import CONDITION_USE_FILE, at_most_per_group, condition_use
 from pave_core.distributed import current_world
 from pave_core.features import load_features
 from pave_core.labels import LABELS_FILE
@@ -36,6 +36,9 @@ from stages.common import (DATA_ROOT, StageError, artifact_dir, existing_output,
 
 READS = ("model", "actor", "evolve", "runtime")
 CONDITION_USE_DRAWS = 2  # (noise, tau) draws averaged per chunk: ~1 min per round on the evolve profile
+# labelled chunks measured per stratum and label at most: all 35,102 of the default's round 1 took
+# 14.6 min after its actor's 27 min of training on 2 cores, 1000 each 3.6 min, flip gains within their SEs
+CONDITION_USE_CHUNKS = 1000
 
 
 def round_inputs(round: int, data_root: Path) -> tuple[Artifact, Artifact, Artifact, Artifact]:
@@ -65,9 +68,10 @@ def training_parts(demos: Artifact, labels_artifact: Artifact, pool: Artifact, d
 
 
 def measure_condition_use(round: int, data_root: Path, draws: int = CONDITION_USE_DRAWS, seed: int = 0,
-                          device: str = "cpu") -> dict:
-    """Round ``round``'s actor and the base actor on every labelled chunk of the round's training
-    set: loss under own / flipped / null condition per stratum and label (condition_use)."""
+                          device: str = "cpu", chunks: int = CONDITION_USE_CHUNKS) -> dict:
+    """Round ``round``'s actor and the base actor on the labelled chunks of the round's training
+    set, at most ``chunks`` per stratum and label (drawn with ``seed``): loss under own / flipped /
+    null condition per stratum and label (condition_use)."""
     demos, base, labels, pool = round_inputs(round, data_root)
     actor_artifact = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
     if labels.hash not in {record["hash"] for record in actor_artifact.meta["inputs"]}:
@@ -77,10 +81,13 @@ def measure_condition_use(round: int, data_root: Path, draws: int = CONDITION_US
     data = build_training_set(training_parts(demos, labels, pool, demo_share=0.5), config.horizon_fractions,
                               config.chunk_size, Normalizer.load(base.file(NORMALIZER_FILE)))
     conditions = np.asarray(data.conditions)
-    rows = np.flatnonzero(np.isin(conditions, ["positive", "negative"]))
-    strata = np.char.add(np.char.add(data.groups[rows].astype(str), "/"), data.tasks[rows].astype(str))
+    labelled = np.flatnonzero(np.isin(conditions, ["positive", "negative"]))
+    strata = np.char.add(np.char.add(data.groups[labelled].astype(str), "/"), data.tasks[labelled].astype(str))
+    kept = at_most_per_group(np.char.add(np.char.add(strata, "/"), conditions[labelled]), chunks, seed)
+    rows, strata = labelled[kept], strata[kept]
     starts = np.array([episode_start(e) for e in data.episodes[rows]])  # attempts of one start: one cluster
-    result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed, "device": str(device)}
+    result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed, "device": str(device),
+              "chunks_per_stratum_and_label": chunks}
     for key, artifact in (("actor", actor_artifact), ("base", base)):  # one model on the device at a time
         losses = condition_losses(load_actor(artifact.path), data, load_tokenizer(artifact.path), rows, draws, seed,
                                   device=device)

@@ -1,9 +1,11 @@
 """Label diagnostics on hand-computed synthetic sidecars."""
 
+import numpy as np
 import polars as pl
 import pytest
 
-from pave_core.diagnostics import advantage_diagnostics, label_diagnostics, outcome_variance, roc_auc, within_start_auc
+from pave_core.diagnostics import (advantage_diagnostics, at_most_per_group, label_diagnostics, outcome_variance, roc_auc,
+                                   within_start_auc)
 
 
 def test_roc_auc_counts_ordered_pairs_and_half_ties():
@@ -61,8 +63,6 @@ def test_label_diagnostics_split_positives_by_outcome():
 
 
 def test_condition_use_is_the_episode_clustered_loss_increase_from_own_to_flipped_label():
-    import numpy as np
-
     from pave_core.diagnostics import condition_use
 
     # pool: episode a's two chunks positive, episodes b and c one negative chunk each; one demo chunk
@@ -87,6 +87,17 @@ def test_condition_use_is_the_episode_clustered_loss_increase_from_own_to_flippe
     assert negative["flip_gain_se"] == pytest.approx(0.5) and negative["episodes"] == 2
     demo = use["demo/Lift"]["positive"]
     assert demo["flip_gain"] == pytest.approx(0.2) and "negative" not in use["demo/Lift"]
+
+
+def test_condition_use_measures_at_most_cap_chunks_of_each_group():
+    groups = np.array(["demo/Lift/positive"] * 5 + ["pool/Lift/negative"] * 2 + ["demo/Lift/positive"])
+    kept = at_most_per_group(groups, cap=3, seed=0)
+    assert list(kept) == sorted(kept) and len(set(kept.tolist())) == 5
+    assert {5, 6} <= set(kept.tolist())  # a group of 2 is kept whole
+    assert set(kept.tolist()) - {5, 6} <= {0, 1, 2, 3, 4, 7}  # 3 of the 6 demo chunks
+    assert list(at_most_per_group(groups, cap=3, seed=0)) == list(kept)  # the seed decides the draw
+    assert list(at_most_per_group(groups, cap=6, seed=0)) == list(range(8))
+    assert len(at_most_per_group(np.array([], dtype=str), cap=3, seed=0)) == 0
 
 
 def test_within_start_auc_ranks_attempts_of_one_start_only():
