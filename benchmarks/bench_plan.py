@@ -13,8 +13,8 @@ import argparse
 import os
 from pathlib import Path
 
-from pave_core.config import load_params
-from stages.plan import Rates, estimates_against_measured, read_timings
+from stages.common import StageError
+from stages.plan import estimates_against_measured
 
 from results_file import write_results
 
@@ -25,11 +25,10 @@ def main() -> None:
     parser.add_argument("--rates", type=Path, default=Path("docs/rates.json"))
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/plan.json"))
     args = parser.parse_args()
-    rates = Rates.load(args.rates)
-    if rates is None:
-        raise SystemExit(f"{args.rates}: missing (`pave-stage rates` writes it)")
-    rows, total = estimates_against_measured(load_params(args.run / "params.yaml"), read_timings(args.run / "data"),
-                                             rates)
+    try:
+        rows, total = estimates_against_measured(args.run, args.rates)
+    except StageError as err:
+        raise SystemExit(f"error: {err}") from None
     for stage, row in {**rows, "total": total}.items():
         print(f"{stage:<18} estimate {row['estimate_s']:>8.0f} s  measured {row['measured_s']:>8.0f} s  "
               f"{row['estimate_over_measured']:.2f}x")

@@ -1,4 +1,4 @@
-"""Generated parts of the docs that are not results tables.
+"""Generated parts of the docs that are not ablation tables.
 
     python scripts/docs.py pipeline --write README.md    # the pipeline figure, from dvc.yaml
     python scripts/docs.py plan-check --run RUN --write docs/results.md   # the plan against a timed run
@@ -22,8 +22,8 @@ from docblocks import write_block
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from pave_core.config import load_params  # noqa: E402  (the repo root is on the path only from here)
-from stages.plan import Rates, estimates_against_measured, read_timings  # noqa: E402
+from stages.common import StageError  # noqa: E402  (the repo root is on the path only from here)
+from stages.plan import estimates_against_measured  # noqa: E402
 
 
 def pipeline_figure() -> str:
@@ -33,10 +33,10 @@ def pipeline_figure() -> str:
 
 
 def plan_check_table(run: Path, rates_file: Path) -> str:
-    rates = Rates.load(rates_file)
-    if rates is None:
-        raise SystemExit(f"error: {rates_file}: missing (`pave-stage rates` writes it)")
-    rows, total = estimates_against_measured(load_params(run / "params.yaml"), read_timings(run / "data"), rates)
+    try:
+        rows, total = estimates_against_measured(run, rates_file)
+    except StageError as err:
+        raise SystemExit(f"error: {err}") from None
     lines = ["| stage | plan's estimate, min | measured, min | estimate / measured |", "|---|---|---|---|"]
     for stage, row in {**rows, "total": total}.items():
         shown = f"**{stage}**" if stage == "total" else f"`{stage}`"

@@ -37,7 +37,7 @@ from stages.common import (DATA_ROOT, StageError, artifact_dir, existing_output,
 READS = ("model", "actor", "evolve", "runtime")
 CONDITION_USE_DRAWS = 2  # (noise, tau) draws averaged per chunk: ~1 min per round on the evolve profile
 # labelled chunks measured per stratum and label at most: all 35,102 of the default's round 1 took
-# 14.6 min after its actor's 27 min of training on 2 cores, 1000 each 3.6 min, flip gains within their SEs
+# about 15 min after its actor's 27 min of training on 2 cores, 1000 each 3.6 min, flip gains within their SEs
 CONDITION_USE_CHUNKS = 1000
 
 

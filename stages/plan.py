@@ -26,7 +26,7 @@ from pathlib import Path
 import polars as pl
 
 from pave_core.artifacts import ARTIFACT_FILE, open_artifact
-from pave_core.config import Params
+from pave_core.config import Params, load_params
 from pave_core.episodes.manifest import MANIFEST_FILE
 from stages.common import StageError
 
@@ -210,14 +210,21 @@ def stage_spans(records: list[dict]) -> dict[str, float]:
     return spans
 
 
-def estimates_against_measured(params: Params, records: list[dict], rates: Rates) -> tuple[dict, dict]:
-    """How close the plan comes: per stage a run timed (``records``, read_timings) its estimate under
-    the run's ``params`` against its measured span (stage_spans), with their ratio; and the totals."""
+def estimates_against_measured(run: Path, rates_file: Path = RATES_FILE) -> tuple[dict, dict]:
+    """How close the plan comes: per stage a finished run timed (``run``: its params.yaml and
+    data/timings.jsonl, or a copy of them) its estimate under the run's params and ``rates_file``
+    against its measured span (stage_spans), with their ratio; and the totals."""
+    rates = Rates.load(rates_file)
+    if rates is None:
+        raise StageError(f"{rates_file}: missing (`pave-stage rates` writes it)")
+    params = load_params(run / "params.yaml")
+
     def row(estimate_s: float, measured_s: float) -> dict[str, float]:
         return {"estimate_s": round(estimate_s, 1), "measured_s": round(measured_s, 1),
                 "estimate_over_measured": round(estimate_s / measured_s, 2)}
 
-    rows = {stage: row(estimate(stage, params, rates), seconds) for stage, seconds in stage_spans(records).items()}
+    rows = {stage: row(estimate(stage, params, rates), seconds)
+            for stage, seconds in stage_spans(read_timings(run / "data")).items()}
     return rows, row(sum(r["estimate_s"] for r in rows.values()), sum(r["measured_s"] for r in rows.values()))
 
 

@@ -90,13 +90,18 @@ def test_rates_measured_on_a_run_give_its_stage_times_back(tmp_path, monkeypatch
 
 
 def test_the_plan_check_sets_each_timed_stage_s_estimate_beside_its_span(tmp_path):
-    _timed_run(tmp_path, {"pool_base": 7.0, "base_actor": 4017.0})  # spans 8 s and 4018 s (1 s gaps)
-    rates = plan.Rates(9.0, {"actor": 9.0}, {"actor": 0.2}, {}, 2, {})
-    rows, total = plan.estimates_against_measured(parse_params({}), plan.read_timings(tmp_path), rates)
+    _timed_run(tmp_path / "data", {"pool_base": 7.0, "base_actor": 4017.0})  # spans 8 s and 4018 s (1 s gaps)
+    (tmp_path / "params.yaml").write_text("{}\n")  # the defaults
+    (tmp_path / "rates.json").write_text(json.dumps({"startup_s": 9.0, "fixed_s": {"actor": 9.0},
+                                                     "per_unit_s": {"actor": 0.2}, "episodes": {}, "cores": 2,
+                                                     "model": {}}))
+    rows, total = plan.estimates_against_measured(tmp_path, tmp_path / "rates.json")
     # pool_base: the start-up alone; base_actor: 9 s + 10000 updates x 0.2 s
     assert rows == {"pool_base": {"estimate_s": 9.0, "measured_s": 8.0, "estimate_over_measured": 1.12},
                     "base_actor": {"estimate_s": 2009.0, "measured_s": 4018.0, "estimate_over_measured": 0.5}}
     assert total == {"estimate_s": 2018.0, "measured_s": 4026.0, "estimate_over_measured": 0.5}
+    with pytest.raises(plan.StageError, match="none.json: missing"):
+        plan.estimates_against_measured(tmp_path, tmp_path / "none.json")
 
 
 def test_runs_of_two_sizes_separate_a_stage_s_fixed_cost_from_its_rate(tmp_path, monkeypatch):
