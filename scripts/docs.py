@@ -8,7 +8,8 @@ stages (collect, encode, pool, critic, advantages, relabel, actor, evaluate, con
 robustness) collapsed into one node each; their edges into themselves are round r-1 feeding round r.
 
 The plan check prices every stage a run timed with docs/rates.json and the run's params, beside the
-time the stage took (RUN: a copy of the run's params.yaml and data/timings.jsonl).
+time the stage took (RUN: a copy of the run's params.yaml and data/timings.jsonl), and says whether
+the stage's timing went into the rates (`pave-stage rates --finished-before` leaves later ones out).
 """
 
 from __future__ import annotations
@@ -34,14 +35,17 @@ def pipeline_figure() -> str:
 
 def plan_check_table(run: Path, rates_file: Path) -> str:
     try:
-        rows, total = estimates_against_measured(run, rates_file)
+        rows, totals = estimates_against_measured(run, rates_file)
     except StageError as err:
         raise SystemExit(f"error: {err}") from None
-    lines = ["| stage | plan's estimate, min | measured, min | estimate / measured |", "|---|---|---|---|"]
-    for stage, row in {**rows, "total": total}.items():
-        shown = f"**{stage}**" if stage == "total" else f"`{stage}`"
-        lines.append(f"| {shown} | {row['estimate_s'] / 60:.1f} | {row['measured_s'] / 60:.1f} | "
-                     f"{row['estimate_over_measured']:.2f}x |")
+    lines = ["| stage | plan's estimate, min | measured, min | estimate / measured | timing in the rates' fit |",
+             "|---|---|---|---|---|"]
+    for stage, row in rows.items():
+        lines.append(f"| `{stage}` | {row['estimate_s'] / 60:.1f} | {row['measured_s'] / 60:.1f} | "
+                     f"{row['estimate_over_measured']:.2f}x | {'yes' if row['in_fit'] else 'no'} |")
+    for name, row in totals.items():
+        lines.append(f"| **{name}** | {row['estimate_s'] / 60:.1f} | {row['measured_s'] / 60:.1f} | "
+                     f"{row['estimate_over_measured']:.2f}x | |")
     return "\n".join(lines)
 
 

@@ -136,9 +136,14 @@ def measure_rates(
     run: list[Path] = typer.Option([Path(".")], help="a finished run's workspace (its params.yaml and data/); repeat "
                                    "for runs of other sizes, e.g. a smoke run and the first stages of `make run`"),
     out: Path = typer.Option(Path("docs/rates.json"), help="file to write"),
+    finished_before: list[str] = typer.Option([], help="RUN=TIME: fit only RUN's stages that finished before TIME "
+                                              "(UTC, ISO 8601, e.g. .=2026-12-24T04:00), so that its later ones "
+                                              "check the rates out of sample (`scripts/docs.py plan-check` says "
+                                              "which were fitted)"),
 ) -> None:
     """Rates per kind of stage and episode lengths of finished runs (data/timings.jsonl), for `plan`."""
     import json
+    from datetime import datetime, timezone
 
     from pave_core.artifacts import write_bytes_atomic
     from pave_core.config import load_params
@@ -147,7 +152,19 @@ def measure_rates(
     for workspace in run:
         if not (workspace / DATA_ROOT / TIMINGS_FILE).is_file():
             raise StageError(f"{workspace / DATA_ROOT / TIMINGS_FILE}: no timed stages (run `dvc repro` there first)")
-    rates = calibrate([(workspace / DATA_ROOT, load_params(workspace / "params.yaml")) for workspace in run])
+    before = {}
+    for pair in finished_before:
+        named, _, time = pair.partition("=")
+        workspace = next((w for w in run if w.resolve() == Path(named).resolve()), None)
+        if workspace is None:
+            raise StageError(f"--finished-before {pair!r}: {named!r} is none of the --run workspaces")
+        try:
+            when = datetime.fromisoformat(time)
+        except ValueError:
+            raise StageError(f"--finished-before {pair!r}: {time!r} is not an ISO 8601 time") from None
+        before[workspace / DATA_ROOT] = (when if when.tzinfo else when.replace(tzinfo=timezone.utc)).timestamp()
+    rates = calibrate([(workspace / DATA_ROOT, load_params(workspace / "params.yaml")) for workspace in run],
+                      finished_before=before)
     write_bytes_atomic(out, (json.dumps(rates, indent=2, sort_keys=True) + "\n").encode())
     typer.echo(f"wrote {out} from {rates['stages_timed']} timed stages")
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import statistics
 import time
@@ -101,6 +102,7 @@ class Rates:
     episodes: dict[str, dict[str, dict]]  # episode kind -> task -> success_rate, success_length
     cores: int  # of the machine the rates were measured on: simulator workers beyond it add nothing
     model: dict  # COST_MODEL_FIELDS of the runs measured: rates of another encoder are not these
+    fitted_on: frozenset[tuple[str, float]] = frozenset()  # (stage, finished) of the timings fitted
 
     @classmethod
     def load(cls, path: Path = RATES_FILE) -> Rates | None:
@@ -110,7 +112,7 @@ class Rates:
         try:
             raw = json.loads(path.read_text())
             return cls(raw["startup_s"], raw["fixed_s"], raw["per_unit_s"], raw["episodes"], raw["cores"],
-                       raw["model"])
+                       raw["model"], frozenset((stage, finished) for stage, finished in raw.get("fitted_on", [])))
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise StageError(f"{path}: not a rates file written by `pave-stage rates` ({err})") from None
 
@@ -213,7 +215,9 @@ def stage_spans(records: list[dict]) -> dict[str, float]:
 def estimates_against_measured(run: Path, rates_file: Path = RATES_FILE) -> tuple[dict, dict]:
     """How close the plan comes: per stage a finished run timed (``run``: its params.yaml and
     data/timings.jsonl, or a copy of them) its estimate under the run's params and ``rates_file``
-    against its measured span (stage_spans), with their ratio; and the totals."""
+    against its measured span (stage_spans), their ratio and whether its timing went into the
+    rates; and the totals, of all stages and, where some were fitted, of those that were not (the
+    out-of-sample check)."""
     rates = Rates.load(rates_file)
     if rates is None:
         raise StageError(f"{rates_file}: missing (`pave-stage rates` writes it)")
@@ -223,9 +227,18 @@ def estimates_against_measured(run: Path, rates_file: Path = RATES_FILE) -> tupl
         return {"estimate_s": round(estimate_s, 1), "measured_s": round(measured_s, 1),
                 "estimate_over_measured": round(estimate_s / measured_s, 2)}
 
-    rows = {stage: row(estimate(stage, params, rates), seconds)
-            for stage, seconds in stage_spans(read_timings(run / "data")).items()}
-    return rows, row(sum(r["estimate_s"] for r in rows.values()), sum(r["measured_s"] for r in rows.values()))
+    def total(selected: list[dict]) -> dict[str, float]:
+        return row(sum(r["estimate_s"] for r in selected), sum(r["measured_s"] for r in selected))
+
+    records = read_timings(run / "data")
+    finished = {r["stage"]: r["finished"] for r in records}  # the last run of a stage, as in stage_spans
+    rows = {stage: {**row(estimate(stage, params, rates), seconds),
+                    "in_fit": (stage, finished[stage]) in rates.fitted_on}
+            for stage, seconds in stage_spans(records).items()}
+    totals = {"total": total(list(rows.values()))}
+    if any(r["in_fit"] for r in rows.values()) and not all(r["in_fit"] for r in rows.values()):
+        totals["outside the fit"] = total([r for r in rows.values() if not r["in_fit"]])
+    return rows, totals
 
 
 def fit_line(points: list[tuple[float, float]], fixed_floor: float) -> tuple[float, float]:
@@ -242,16 +255,25 @@ def fit_line(points: list[tuple[float, float]], fixed_floor: float) -> tuple[flo
     return fixed_floor, sum(max(y - fixed_floor, 0.0) for _, y in points) / max(sum(xs), 1e-9)
 
 
-def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None) -> dict:
+def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None,
+              finished_before: dict[Path, float] | None = None) -> dict:
     """Rates from finished runs (each a data root with its timings.jsonl and artifacts, and the
-    params it ran with) on a machine of ``cores`` (this one's)."""
+    params it ran with) on a machine of ``cores`` (this one's). A data root in ``finished_before``
+    gives only its stages that finished before that unix time, so that its later ones check the
+    rates out of sample. The (stage, finished) of each timing fitted is kept in ``fitted_on``."""
+    finished_before = finished_before or {}
     cores = cores or os.cpu_count() or 1
     models = {json.dumps(cost_model(params), sort_keys=True) for _, params in runs}
     if len(models) > 1:  # one line through stages of two encoders would price neither
         raise StageError(f"the runs were made with different models ({'; '.join(sorted(models))}): "
                          "measure rates from runs of one model")
-    spans = [(root, params, stage, seconds) for root, params in runs
-             for stage, seconds in stage_spans(read_timings(root)).items()]
+    timed = [(root, params, [r for r in read_timings(root) if r["finished"] < finished_before.get(root, math.inf)])
+             for root, params in runs]
+    spans = [(root, params, stage, seconds) for root, params, records in timed
+             for stage, seconds in stage_spans(records).items()]
+    # the last run of a stage is the one stage_spans keeps
+    fitted_on = sorted({(stage, finished) for _, _, records in timed
+                        for stage, finished in {r["stage"]: r["finished"] for r in records}.items()})
     fixed = [s for _, _, stage, s in spans if _kind(stage) == "fixed" and stage != "report"]
     startup = statistics.median(fixed) if fixed else 0.0
     points: dict[str, list[tuple[float, float]]] = {}
@@ -276,7 +298,8 @@ def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None) -> dict
                                               "success_length": None if row["success_length"] is None
                                               else round(row["success_length"], 1)}
                                 for row in table.iter_rows(named=True)} for kind, table in by_task.items()},
-            "stages_timed": len(spans), "cores": cores, "model": json.loads(models.pop()) if models else {}}
+            "stages_timed": len(spans), "fitted_on": [list(timing) for timing in fitted_on], "cores": cores,
+            "model": json.loads(models.pop()) if models else {}}
 
 
 def stages_to_run(repo_dir: Path = Path(".")) -> list[tuple[str, list[str]]]:

@@ -115,6 +115,17 @@ def test_rates_from_a_workspace_that_never_ran_name_its_timings_and_write_nothin
     assert not (workspace / "rates.json").exists()
 
 
+def test_a_rates_cut_off_naming_no_run_or_no_time_is_refused_and_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "timings.jsonl").write_text('{"stage": "pool_base", "seconds": 5.0, "finished": 9.0}\n')
+    code, output = _run("rates", "--run", ".", "--out", "rates.json", "--finished-before", "smoke=2026-12-24T04:00")
+    assert code == 2 and "'smoke' is none of the --run workspaces" in _error_line(output)
+    code, output = _run("rates", "--run", ".", "--out", "rates.json", "--finished-before", ".=yesterday")
+    assert code == 2 and "'yesterday' is not an ISO 8601 time" in _error_line(output)
+    assert not (tmp_path / "rates.json").exists()
+
+
 def test_verify_passes_on_intact_artifacts(workspace):
     code, output = _run("verify")
     assert code == 0 and output.startswith("ok    data/demo")

@@ -95,13 +95,39 @@ def test_the_plan_check_sets_each_timed_stage_s_estimate_beside_its_span(tmp_pat
     (tmp_path / "rates.json").write_text(json.dumps({"startup_s": 9.0, "fixed_s": {"actor": 9.0},
                                                      "per_unit_s": {"actor": 0.2}, "episodes": {}, "cores": 2,
                                                      "model": {}}))
-    rows, total = plan.estimates_against_measured(tmp_path, tmp_path / "rates.json")
+    rows, totals = plan.estimates_against_measured(tmp_path, tmp_path / "rates.json")
     # pool_base: the start-up alone; base_actor: 9 s + 10000 updates x 0.2 s
-    assert rows == {"pool_base": {"estimate_s": 9.0, "measured_s": 8.0, "estimate_over_measured": 1.12},
-                    "base_actor": {"estimate_s": 2009.0, "measured_s": 4018.0, "estimate_over_measured": 0.5}}
-    assert total == {"estimate_s": 2018.0, "measured_s": 4026.0, "estimate_over_measured": 0.5}
+    assert rows == {"pool_base": {"estimate_s": 9.0, "measured_s": 8.0, "estimate_over_measured": 1.12,
+                                  "in_fit": False},
+                    "base_actor": {"estimate_s": 2009.0, "measured_s": 4018.0, "estimate_over_measured": 0.5,
+                                   "in_fit": False}}
+    assert totals == {"total": {"estimate_s": 2018.0, "measured_s": 4026.0, "estimate_over_measured": 0.5}}
     with pytest.raises(plan.StageError, match="none.json: missing"):
         plan.estimates_against_measured(tmp_path, tmp_path / "none.json")
+
+
+def test_rates_fitted_on_a_run_s_first_stages_check_its_later_ones_out_of_sample(tmp_path, monkeypatch):
+    # spans of 8, 2008 and 2011 s, finished at 8, 2016 and 4027 s (1 s gaps before each)
+    _timed_run(tmp_path / "data", {"pool_base": 7.0, "base_actor": 2007.0, "actor@1": 2010.0})
+    with open(tmp_path / "data" / plan.TIMINGS_FILE, "a") as timings:  # actor@1 reran after its code changed
+        timings.write(json.dumps({"stage": "actor@1", "seconds": 1500.0, "finished": 9000.0}) + "\n")
+    (tmp_path / "params.yaml").write_text("{}\n")
+    monkeypatch.setattr(plan, "_manifests", lambda stage, root: [])
+    run = [(tmp_path / "data", parse_params({}))]
+    rates = plan.calibrate(run, cores=2, finished_before={tmp_path / "data": 3000.0})
+    assert rates["fitted_on"] == [["base_actor", 2016.0], ["pool_base", 8.0]] and rates["stages_timed"] == 2
+    # pool_base's span is the start-up; the rest of base_actor's 2008 s on its 10000 updates: 0.2 s each
+    assert rates["per_unit_s"]["actor"] == pytest.approx(0.2)
+    (tmp_path / "rates.json").write_text(json.dumps(rates))
+    rows, totals = plan.estimates_against_measured(tmp_path, tmp_path / "rates.json")
+    assert [stage for stage, row in rows.items() if row["in_fit"]] == ["pool_base", "base_actor"]
+    # actor@1's last run (8 s + 6000 updates x 0.2 s against 1500 s and the median gap of 1 s) is outside the fit
+    assert totals["outside the fit"] == {"estimate_s": 1208.0, "measured_s": 1501.0, "estimate_over_measured": 0.8}
+    assert totals["total"]["measured_s"] == 8.0 + 2008.0 + 1501.0
+    fitted_both = plan.calibrate(run, cores=2, finished_before={tmp_path / "data": 5000.0})
+    assert ["actor@1", 4027.0] in fitted_both["fitted_on"]  # a stage's rerun is not the run that was fitted
+    (tmp_path / "rates.json").write_text(json.dumps(fitted_both))
+    assert not plan.estimates_against_measured(tmp_path, tmp_path / "rates.json")[0]["actor@1"]["in_fit"]
 
 
 def test_runs_of_two_sizes_separate_a_stage_s_fixed_cost_from_its_rate(tmp_path, monkeypatch):
