@@ -154,8 +154,8 @@ def measure_rates(
             raise StageError(f"{workspace / DATA_ROOT / TIMINGS_FILE}: no timed stages (run `dvc repro` there first)")
     before = {}
     for pair in finished_before:
-        named, _, time = pair.partition("=")
-        workspace = next((w for w in run if w.resolve() == Path(named).resolve()), None)
+        named, _, time = pair.rpartition("=")  # an ISO time has no "=", a path may
+        workspace = next((w for w in run if named and w.resolve() == Path(named).resolve()), None)
         if workspace is None:
             raise StageError(f"--finished-before {pair!r}: {named!r} is none of the --run workspaces")
         try:

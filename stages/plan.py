@@ -113,7 +113,7 @@ class Rates:
             raw = json.loads(path.read_text())
             return cls(raw["startup_s"], raw["fixed_s"], raw["per_unit_s"], raw["episodes"], raw["cores"],
                        raw["model"], frozenset((stage, finished) for stage, finished in raw.get("fitted_on", [])))
-        except (json.JSONDecodeError, KeyError, TypeError) as err:
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
             raise StageError(f"{path}: not a rates file written by `pave-stage rates` ({err})") from None
 
 
@@ -212,6 +212,11 @@ def stage_spans(records: list[dict]) -> dict[str, float]:
     return spans
 
 
+def last_runs(records: list[dict]) -> dict[str, float]:
+    """When each stage's last run finished: the run stage_spans keeps of a stage timed twice."""
+    return {r["stage"]: r["finished"] for r in records}
+
+
 def estimates_against_measured(run: Path, rates_file: Path = RATES_FILE) -> tuple[dict, dict]:
     """How close the plan comes: per stage a finished run timed (``run``: its params.yaml and
     data/timings.jsonl, or a copy of them) its estimate under the run's params and ``rates_file``
@@ -231,7 +236,7 @@ def estimates_against_measured(run: Path, rates_file: Path = RATES_FILE) -> tupl
         return row(sum(r["estimate_s"] for r in selected), sum(r["measured_s"] for r in selected))
 
     records = read_timings(run / "data")
-    finished = {r["stage"]: r["finished"] for r in records}  # the last run of a stage, as in stage_spans
+    finished = last_runs(records)
     rows = {stage: {**row(estimate(stage, params, rates), seconds),
                     "in_fit": (stage, finished[stage]) in rates.fitted_on}
             for stage, seconds in stage_spans(records).items()}
@@ -271,9 +276,7 @@ def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None,
              for root, params in runs]
     spans = [(root, params, stage, seconds) for root, params, records in timed
              for stage, seconds in stage_spans(records).items()]
-    # the last run of a stage is the one stage_spans keeps
-    fitted_on = sorted({(stage, finished) for _, _, records in timed
-                        for stage, finished in {r["stage"]: r["finished"] for r in records}.items()})
+    fitted_on = sorted({timing for _, _, records in timed for timing in last_runs(records).items()})
     fixed = [s for _, _, stage, s in spans if _kind(stage) == "fixed" and stage != "report"]
     startup = statistics.median(fixed) if fixed else 0.0
     points: dict[str, list[tuple[float, float]]] = {}

@@ -1,5 +1,6 @@
 """Bad input through `pave-stage`: one error line naming the thing, exit 2, nothing touched."""
 
+import json
 import shutil
 
 import pytest
@@ -115,15 +116,33 @@ def test_rates_from_a_workspace_that_never_ran_name_its_timings_and_write_nothin
     assert not (workspace / "rates.json").exists()
 
 
-def test_a_rates_cut_off_naming_no_run_or_no_time_is_refused_and_writes_nothing(tmp_path, monkeypatch):
+def test_a_rates_cut_off_naming_no_run_or_a_bad_time_is_refused_and_writes_nothing(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "data").mkdir()
     (tmp_path / "data" / "timings.jsonl").write_text('{"stage": "pool_base", "seconds": 5.0, "finished": 9.0}\n')
     code, output = _run("rates", "--run", ".", "--out", "rates.json", "--finished-before", "smoke=2026-12-24T04:00")
     assert code == 2 and "'smoke' is none of the --run workspaces" in _error_line(output)
+    code, output = _run("rates", "--run", ".", "--out", "rates.json", "--finished-before", "=2026-12-24T04:00")
+    assert code == 2 and "'' is none of the --run workspaces" in _error_line(output)
     code, output = _run("rates", "--run", ".", "--out", "rates.json", "--finished-before", ".=yesterday")
     assert code == 2 and "'yesterday' is not an ISO 8601 time" in _error_line(output)
     assert not (tmp_path / "rates.json").exists()
+
+
+def test_a_rates_cut_off_in_utc_fits_the_stages_before_it(tmp_path, monkeypatch):
+    from datetime import datetime, timezone
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(__file__.replace("tests/test_cli.py", "params.yaml"), tmp_path / "params.yaml")
+    (tmp_path / "data").mkdir()
+    four = datetime(2026, 12, 24, 4, tzinfo=timezone.utc).timestamp()
+    (tmp_path / "data" / "timings.jsonl").write_text(
+        f'{{"stage": "pool_base", "seconds": 5.0, "finished": {four - 60}}}\n'
+        f'{{"stage": "advantages@1", "seconds": 4.0, "finished": {four + 60}}}\n')
+    # the workspace spelled two ways; a time without a zone is UTC, one with a zone is that zone's
+    for cut in ("./=2026-12-24T04:00", f"{tmp_path}=2026-12-24T05:00+01:00"):
+        code, output = _run("rates", "--run", ".", "--out", "rates.json", "--finished-before", cut)
+        assert code == 0, output
+        assert json.loads((tmp_path / "rates.json").read_text())["fitted_on"] == [["pool_base", four - 60]]
 
 
 def test_verify_passes_on_intact_artifacts(workspace):

@@ -161,6 +161,10 @@ def test_a_broken_rates_file_is_one_clear_error(tmp_path):
     with pytest.raises(plan.StageError, match="not a rates file written by `pave-stage rates`"):
         plan.Rates.load(tmp_path / "rates.json")
     assert plan.Rates.load(tmp_path / "none.json") is None
+    (tmp_path / "rates.json").write_text(json.dumps({"startup_s": 9.0, "fixed_s": {}, "per_unit_s": {}, "episodes": {},
+                                                     "cores": 2, "model": {}, "fitted_on": [["pool_base"]]}))
+    with pytest.raises(plan.StageError, match="not a rates file"):
+        plan.Rates.load(tmp_path / "rates.json")
 
 
 def test_rates_come_from_runs_of_one_model_and_the_plan_says_when_its_model_differs(tmp_path, monkeypatch):
