@@ -241,8 +241,9 @@ def estimates_against_measured(run: Path, rates_file: Path = RATES_FILE) -> tupl
                     "in_fit": (stage, finished[stage]) in rates.fitted_on}
             for stage, seconds in stage_spans(records).items()}
     totals = {"total": total(list(rows.values()))}
-    if any(r["in_fit"] for r in rows.values()) and not all(r["in_fit"] for r in rows.values()):
-        totals["outside the fit"] = total([r for r in rows.values() if not r["in_fit"]])
+    outside = [r for r in rows.values() if not r["in_fit"]]
+    if 0 < len(outside) < len(rows):
+        totals["outside the fit"] = total(outside)
     return rows, totals
 
 
