@@ -87,24 +87,23 @@ def evaluate(round: int = ROUND, params: Path = PARAMS,
                                                   "evaluate.split, beside the DVC outputs (eval-dev/, metrics-dev.json)")) -> None:
     """Roll the round's actor out on evaluate.split; writes data/r<R>/metrics.json and outcomes.json."""
     from pave_core.episodes.splits import SplitIsolationError
-    from stages.evaluate import run
 
     if split not in (None, "dev", "heldout"):
         raise SplitIsolationError(f"--split {split}: evaluation reads dev or heldout states only")
-    if manifest is not None or split is not None:  # side evaluations are no DVC stage: not timed
+    side = manifest is not None or split is not None  # a side evaluation is no DVC stage: not timed
+    with contextlib.nullcontext() if side else _timed("evaluate", round, blind):
+        from stages.evaluate import run
+
         typer.echo(run(round, params, manifest=manifest, blind=blind, split=split))
-        return
-    with _timed("evaluate", round, blind):
-        typer.echo(run(round, params, blind=blind))
 
 
 @app.command()
 @one_line_errors
 def weights(params: Path = PARAMS) -> None:
     """Prepare the frozen encoder's weights once (data/r0/weights): random init, local folder or a package's."""
-    from stages.weights import run
-
     with _timed("weights"):
+        from stages.weights import run
+
         typer.echo(run(params))
 
 
@@ -112,9 +111,9 @@ def weights(params: Path = PARAMS) -> None:
 @one_line_errors
 def report(params: Path = PARAMS) -> None:
     """Write data/report/report.md and plots from the artifacts of rounds 0..rounds."""
-    from stages.report import run
-
     with _timed("report"):
+        from stages.report import run
+
         run(params)
 
 

@@ -17,15 +17,18 @@ collect_demo:
   episodes_per_task: 1
   workers: 1
 
+# Enough updates and rows to exercise every loss, the curriculum and the schedule; what a smoke
+# actor learns does not matter.
 actor:
-  steps: 40
+  steps: 20
+  batch_size: 16
   curriculum_tasks: [Lift]
-  curriculum_steps: 10
-  warmup_steps: 5
-  log_every: 10
+  curriculum_steps: 5
+  warmup_steps: 2
+  log_every: 5
 
 evolve:
-  steps: 40
+  steps: 20
 
 evaluate:
   episodes_per_task: 1
@@ -44,7 +47,8 @@ collect_rollouts:
   workers: 1
 
 critic:
-  steps: 20
+  steps: 10
+  batch_size: 32
   # 3 rollouts per round: two folds
   cross_fit_folds: 2
   workers: 1
