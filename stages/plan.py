@@ -75,6 +75,8 @@ def _kind(stage: str) -> str:
         return "encode"
     if base in ("base_actor", "blind_actor", "actor"):
         return "actor"
+    if base == "report":  # starts a process of its own to time the deployed actor: a cost of its own
+        return "report"
     return "critic" if base == "critic" else "fixed"
 
 
@@ -278,12 +280,13 @@ def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None,
     spans = [(root, params, stage, seconds) for root, params, records in timed
              for stage, seconds in stage_spans(records).items()]
     fitted_on = sorted({timing for _, _, records in timed for timing in last_runs(records).items()})
-    fixed = [s for _, _, stage, s in spans if _kind(stage) == "fixed" and stage != "report"]
+    fixed = [s for _, _, stage, s in spans if _kind(stage) == "fixed"]
     startup = statistics.median(fixed) if fixed else 0.0
+    reports = [s for _, _, stage, s in spans if _kind(stage) == "report"]
     points: dict[str, list[tuple[float, float]]] = {}
     for root, params, stage, seconds in spans:
         kind = _kind(stage)
-        if kind != "fixed":  # x: the units of work of one simulator process
+        if kind not in ("fixed", "report"):  # x: the units of work of one simulator process
             units = measured_work(stage, params, root) / simulator_processes(stage, params, cores)
             points.setdefault(kind, []).append((units, seconds))
     fits = {kind: fit_line(pairs, startup) for kind, pairs in sorted(points.items())}
@@ -296,7 +299,9 @@ def calibrate(runs: list[tuple[Path, Params]], cores: int | None = None,
     by_task = {kind: pl.concat(frames).group_by("task").agg(
         success.mean().alias("success_rate"), pl.col("length").filter(success).mean().alias("success_length")
     ).sort("task") for kind, frames in sorted(episodes.items()) if frames}
-    return {"startup_s": round(startup, 2), "fixed_s": {k: round(f, 2) for k, (f, _) in fits.items()},
+    fixed_s = {k: round(f, 2) for k, (f, _) in fits.items()} | (
+        {"report": round(statistics.median(reports), 2)} if reports else {})
+    return {"startup_s": round(startup, 2), "fixed_s": fixed_s,
             "per_unit_s": {k: round(u, 6) for k, (_, u) in fits.items()}, "units": {k: UNITS[k] for k in fits},
             "episodes": {kind: {row["task"]: {"success_rate": round(row["success_rate"], 4),
                                               "success_length": None if row["success_length"] is None

@@ -68,14 +68,14 @@ def _timed_run(root, timings: dict[str, float]) -> None:
 def test_rates_measured_on_a_run_give_its_stage_times_back(tmp_path, monkeypatch):
     params = parse_params({})
     _timed_run(tmp_path, {"pool_base": 7.0, "advantages@1": 9.0, "relabel@1": 8.0, "base_actor": 2008.0,
-                          "actor@1": 1208.0, "evaluate_base": 508.0})
+                          "actor@1": 1208.0, "evaluate_base": 508.0, "report": 24.0})
     monkeypatch.setattr(plan, "measured_work", lambda stage, params, root: {"evaluate_base": 25000.0}.get(
         stage, plan.work(stage, params, {})))
     monkeypatch.setattr(plan, "_manifests", lambda stage, root: [])
     rates = plan.calibrate([(tmp_path, params)], cores=2)
-    assert rates["startup_s"] == 9.0  # the median of the stages without work
+    assert rates["startup_s"] == 9.0  # the median of the stages without work; the report is none of them
     # one size per kind: all but the start-up is work; evaluate ran in 2 workers: 500 s x 2 for 25000 steps
-    assert rates["fixed_s"] == {"actor": 9.0, "evaluation": 9.0}
+    assert rates["fixed_s"] == {"actor": 9.0, "evaluation": 9.0, "report": 25.0}
     assert rates["per_unit_s"] == {"actor": pytest.approx(0.2), "evaluation": pytest.approx(0.04)}
     episodes = {"evaluation": {t: {"success_rate": 1.0, "success_length": n}  # 50 episodes each: 25000 steps
                                for t, n in (("Lift", 50.0), ("Stack", 100.0), ("PickPlaceCan", 350.0))}}
@@ -85,6 +85,7 @@ def test_rates_measured_on_a_run_give_its_stage_times_back(tmp_path, monkeypatch
                           rates["model"])
     assert plan.estimate("base_actor", params, measured) == pytest.approx(2009.0)
     assert plan.estimate("evaluate_base", params, measured) == pytest.approx(509.0)
+    assert plan.estimate("report", params, measured) == 25.0
     one_core = plan.Rates(rates["startup_s"], rates["fixed_s"], rates["per_unit_s"], episodes, 1, rates["model"])
     assert plan.estimate("evaluate_base", params, one_core) == pytest.approx(1009.0)  # the 2 workers share a core
 
