@@ -25,27 +25,26 @@ from stages.plan import read_timings
 from results_file import write_results
 
 ROOT = Path(__file__).resolve().parents[1]
-# what the Makefile exports; the venv's bin first, so pave-stage and dvc are this interpreter's
-SMOKE_ENV = {"MUJOCO_GL": "egl", "DVC_NO_ANALYTICS": "1", "HF_HUB_OFFLINE": "1"}
+SMOKE_ENV = {"MUJOCO_GL": "egl", "DVC_NO_ANALYTICS": "1", "HF_HUB_OFFLINE": "1"}  # what the Makefile exports
 
 
 def smoke_once(workspace: Path) -> dict:
     """Wall time of one smoke run in ``workspace`` (which must not exist), split as the module says."""
-    start_wall = time.time()
-    start = time.perf_counter()
+    # the venv's bin first, so pave-stage and dvc are this interpreter's
     env = {**SMOKE_ENV, **os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    start = time.time()  # the clock of the timings' "finished"
     run = subprocess.run([str(ROOT / "scripts/workspace.sh"), "smoke", str(workspace)], cwd=ROOT, env=env,
                          capture_output=True, text=True)
-    wall = time.perf_counter() - start
+    end = time.time()
     if run.returncode != 0:
         raise SystemExit(f"error: make smoke's workspace run failed in {workspace}:\n{run.stderr[-2000:]}")
     records = read_timings(workspace / "data")
     bodies = sum(r["seconds"] for r in records)
     first_start = records[0]["finished"] - records[0]["seconds"]
-    return {"wall_s": round(wall, 1), "stages": len(records), "stage_bodies_s": round(bodies, 1),
-            "setup_s": round(first_start - start_wall, 1),
+    return {"wall_s": round(end - start, 1), "stages": len(records), "stage_bodies_s": round(bodies, 1),
+            "setup_s": round(first_start - start, 1),
             "between_stages_s": round(records[-1]["finished"] - first_start - bodies, 1),
-            "after_last_stage_s": round(start_wall + wall - records[-1]["finished"], 1),
+            "after_last_stage_s": round(end - records[-1]["finished"], 1),
             "stage_s": {r["stage"]: r["seconds"] for r in records}}
 
 
