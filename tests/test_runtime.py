@@ -21,7 +21,8 @@ from tests.fakes import FakeEnvSpec
 from tests.test_features import encoded  # noqa: F401  (fixture)
 from tests.test_train_actor import fixture_config
 
-# sha256 of what main (ec7a8ad, before devices existed) wrote for the same inputs and seeds
+# sha256 of what main (ec7a8ad, before devices existed) wrote for the same inputs and seeds, on AVX2
+# (tests/conftest.py caps the CPU kernels there)
 MAIN_FEATURES = "7cf5f960d78ca0cd3497d9dd0d127dd66d8ca2e1e6201ccdc8035bafee62ed2d"
 MAIN_ACTOR = "6ecc4117fa0e497930dc1951536ff37842120f7878216d89e3a163a5bc996040"
 MAIN_ACT = "1d81953b3bdf4922ed7ed209e36fead6f574db61fb5f6ffe30934a60223e0b72"
