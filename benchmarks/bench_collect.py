@@ -52,8 +52,7 @@ def _setup_child() -> None:
 
 def _throughput_worker(task: str, image_size: int, seconds: float, first_id: int, barrier, queue):
     _setup_child()
-    from pave_core.sim.env import make_env
-    from pave_core.sim.experts import make_expert
+    from pave_core.sim.families import make_env, make_expert
 
     t0 = time.perf_counter()
     env = make_env(task, image_size=image_size)
@@ -146,8 +145,7 @@ def _expert_worker(args) -> dict:
     _setup_child()
     import numpy as np
 
-    from pave_core.sim.env import make_env
-    from pave_core.sim.experts import make_expert
+    from pave_core.sim.families import make_env, make_expert
 
     env = make_env(task, render=render)
     expert = make_expert(task)

@@ -68,7 +68,7 @@ def _gl_renderer() -> str | None:
 
 
 def _build_tuned(task: str, size: int):
-    from pave_core.sim.env import make_env
+    from pave_core.sim.families import make_env
 
     t0 = time.perf_counter()
     env = make_env(task, image_size=size)

@@ -49,8 +49,7 @@ def run_task(args: tuple[str, str, int]) -> dict:
     import numpy as np
 
     from pave_core.episodes.splits import init_state_ids
-    from pave_core.sim.env import make_env
-    from pave_core.sim.experts import make_expert
+    from pave_core.sim.families import make_env, make_expert
 
     t0 = time.perf_counter()
     env = make_env(task, render=False)

@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from pave_core.episodes.splits import init_state_ids
-from pave_core.sim.env import make_env
-from pave_core.sim.experts import make_expert
+from pave_core.sim.families import make_env, make_expert
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """Deterministic robosuite (Panda) environments with two fast 64x64 cameras.
 
-``make_env(task)`` builds a :class:`SimEnv` around a robosuite environment:
+``pave_core.sim.families.make_env(task)`` builds a :class:`SimEnv` around a robosuite environment:
 
 * controller: robosuite's ``BASIC`` composite config for Panda, whose arm part is
   ``OSC_POSE`` with delta input; actions are 7-D in [-1, 1]:
@@ -20,7 +20,8 @@
 
 LIBERO's tasks (``libero_object.0`` ...) share this interface through
 :class:`pave_core.sim.libero.LiberoEnv`, a :class:`SimEnv` with its own build, objects and reset
-(the family hooks ``_build``, ``_object_reader``, ``_reset_state``).
+(the family hooks ``_build``, ``_object_reader``, ``object_body_ids``, ``_reset_state``); this module
+knows no family but its own (pave_core/sim/families.py builds either).
 
 robosuite and mujoco are imported lazily (on the first ``make_env``), with
 ``MUJOCO_GL=egl`` as the default and robosuite's console logger limited to errors (set
@@ -51,8 +52,6 @@ __all__ = [
     "StepResult",
     "build_seed",
     "init_state_seed",
-    "make_env",
-    "object_body_ids",
 ]
 
 ACTION_DIM = 7
@@ -142,14 +141,7 @@ def _import_robosuite():
     return robosuite
 
 
-def object_body_ids(task: str, env: Any) -> list[int]:
-    """MuJoCo body ids of the task's main object(s), in the order of ``Observation.object_pos``
-    (a LIBERO task: its movable objects of interest, in bddl order; fixtures and regions, which
-    ``object_pos`` also reports, have none here: ``pave_core.sim.libero``)."""
-    if get_task(task).family == "libero":
-        from pave_core.sim.libero import object_body_ids as libero_body_ids
-
-        return libero_body_ids(env)
+def _robosuite_body_ids(task: str, env: Any) -> list[int]:
     if task == "Lift":
         return [env.cube_body_id]
     if task == "Stack":
@@ -159,13 +151,9 @@ def object_body_ids(task: str, env: Any) -> list[int]:
     raise AssertionError(task)  # pragma: no cover - guarded by the registry
 
 
-def _object_reader(task: str, env: Any) -> Callable[[], np.ndarray]:
-    data, ids = env.sim.data, object_body_ids(task, env)
-    return lambda: np.array(data.body_xpos[ids], dtype=np.float64).reshape(-1)
-
-
 class SimEnv:
-    """A deterministic robosuite task with two cameras. Build it with :func:`make_env`.
+    """A deterministic robosuite task with two cameras. Build it with
+    :func:`pave_core.sim.families.make_env`.
 
     Use as a context manager or call :meth:`close`. Not thread-safe; one GL context per
     env, made current on every render, so several envs may live in one process.
@@ -244,7 +232,13 @@ class SimEnv:
 
     def _object_reader(self) -> Callable[[], np.ndarray]:
         """Reader of ``Observation.object_pos``."""
-        return _object_reader(self.spec.name, self._env)
+        data, ids = self._env.sim.data, self.object_body_ids()
+        return lambda: np.array(data.body_xpos[ids], dtype=np.float64).reshape(-1)
+
+    def object_body_ids(self) -> list[int]:
+        """MuJoCo body ids of the task's main object(s), in the order of ``Observation.object_pos``
+        (what the robustness suite's object-layout shift moves)."""
+        return _robosuite_body_ids(self.spec.name, self._env)
 
     def _seed(self, init_state_id: int) -> int:
         return init_state_seed(self.spec.name, int(init_state_id))
@@ -372,21 +366,3 @@ class SimEnv:
             gripper_qpos=self._gripper_qpos(),
             object_pos=self._object_pos(),
         )
-
-
-def make_env(task: str, image_size: int = 64, *, render: bool = True) -> SimEnv:
-    """Build the :class:`SimEnv` for registered task ``task`` (see ``pave_core.sim.tasks``): a
-    robosuite task, or a LIBERO one (``spec.family == "libero"``, :class:`pave_core.sim.libero.LiberoEnv`).
-
-    ``render=False`` skips the cameras (images are all-zero arrays of the usual shape); it
-    is ~4x faster and meant for evaluating scripted experts, not for recording data.
-
-    Raises:
-        UnknownTaskError: for an unregistered task name.
-    """
-    spec = get_task(task)
-    if spec.family == "libero":
-        from pave_core.sim.libero import LiberoEnv
-
-        return LiberoEnv(spec, image_size=image_size, render=render)
-    return SimEnv(spec, image_size=image_size, render=render)

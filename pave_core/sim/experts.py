@@ -10,6 +10,17 @@ the open fingers do not land on the green cube when the cubes are close; roll an
 deltas are always 0. Gripper -1 opens, +1 closes (robosuite's Panda gripper convention;
 the gripper integrates the sign of the command, reaching fully open/closed in 5 steps).
 
+Each robosuite task's expert can follow one of three *strategies* (``pave_core.sim.tasks.STRATEGIES``), all from
+the same initial states, which differ visibly in the actions and the states they lead to and decide
+the return (the known-answer regime of conf/profile/choices.yaml):
+
+* ``direct``: above the object, straight down, close, go on (fast and reliable).
+* ``detour``: first a lateral pass beside and above the start, then the direct sequence (succeeds,
+  about twice as long on Lift).
+* ``hasty``: skips the alignment above the object: lowers to grasp height 10 cm short of it, slides
+  in sideways and closes wherever it stopped, up to 3 cm short of the object's centre (fails on
+  about half of the states).
+
 Experts are deterministic: the action is a pure function of the observations seen since
 ``reset``.
 """
@@ -22,9 +33,9 @@ from typing import Callable
 import numpy as np
 
 from pave_core.sim.env import ACTION_DIM, Observation
-from pave_core.sim.tasks import get_task
+from pave_core.sim.tasks import STRATEGIES, Strategy, TaskSpec
 
-__all__ = ["Expert", "WaypointExpert", "make_expert"]
+__all__ = ["Expert", "WaypointExpert", "make_robosuite_expert"]
 
 OPEN, CLOSE = -1.0, 1.0
 # OSC_POSE (robosuite BASIC config) maps an action of 1.0 to a 0.05 m position delta and a
@@ -41,6 +52,18 @@ _YAW_GAIN = 3.0
 _CAN_DROP_XY = np.array([0.175, 0.38])
 _CAN_TRAVEL_Z = 1.05  # eef height for transport: the can clears the bin walls
 _CAN_DROP_Z = 0.93
+
+# detour: a lateral pass through these points (m, world frame, from the start) before the direct
+# sequence: beside and above the start, then beside and above the object, about twice as long as
+# direct on Lift (a pass, not a hover: a policy that sees one observation for many steps cannot
+# tell when to go on).
+_DETOUR_PASS = ((0.0, 0.15, 0.05), (0.12, 0.15, 0.05))
+_DETOUR_SPEED = 0.7
+# hasty: grasp height above the object's centre, and how far short of it the slide may stop (the
+# misalignment that decides its outcome; 0.03 fails about half of Lift's states).
+_HASTY_GRASP_DZ = 0.015
+_HASTY_STOP_TOL = 0.03
+_HASTY_SLIDE = 0.1  # m: the slide starts this far from the object, toward where the hand started
 
 
 @dataclass(frozen=True)
@@ -192,8 +215,25 @@ def _grasp_phases(
     above: float = 0.10,
     grasp_dz: float = 0.0,
     yaw: Callable[[Observation, dict], float] | None = None,
+    hasty: bool = False,
 ) -> list[Phase]:
-    """Move above object ``obj``, descend, close the gripper; memo['grasp'] = eef at grasp."""
+    """Move above object ``obj``, descend, close the gripper; memo['grasp'] = eef at grasp.
+
+    ``hasty``: instead, lower to grasp height ``_HASTY_SLIDE`` from the object (toward where the
+    hand started), slide toward it and close where the slide stopped, within ``_HASTY_STOP_TOL``."""
+    if hasty:
+        dz = grasp_dz + _HASTY_GRASP_DZ
+        def low(obs: Observation, memo: dict) -> np.ndarray:
+            start = memo["start_obj"][3 * obj:3 * obj + 3]
+            away = memo["start_eef"][:2] - start[:2]
+            return np.array([*(start[:2] + _HASTY_SLIDE * away / max(np.linalg.norm(away), 1e-6)), start[2] + dz])
+
+        return [
+            Phase("lower", low, OPEN, tol=0.02, max_steps=40, yaw=yaw),
+            Phase("slide", _offset(_obj(obj), dz=dz), OPEN, tol=_HASTY_STOP_TOL, max_steps=60, speed=0.5,
+                  remember=_store_eef("grasp"), yaw=yaw),
+            Phase("close", _hold("grasp"), CLOSE, tol=1.0, min_steps=8, max_steps=8),
+        ]
     return [
         Phase("above", _offset(_obj(obj), dz=above), OPEN, tol=0.012, max_steps=60, yaw=yaw),
         Phase(
@@ -211,15 +251,21 @@ def _grasp_phases(
     ]
 
 
+def _detour_phases() -> list[Phase]:
+    """The detour's prefix: a lateral pass beside and above the start."""
+    return [Phase(f"pass{i}", _offset(_memo("start_eef"), dxy=(dx, dy), dz=dz), OPEN, tol=0.015, max_steps=60,
+                  speed=_DETOUR_SPEED) for i, (dx, dy, dz) in enumerate(_DETOUR_PASS)]
+
+
 # ---------------------------------------------------------------------- tasks
-def _lift() -> list[Phase]:
-    return _grasp_phases(0) + [
+def _lift(hasty: bool) -> list[Phase]:
+    return _grasp_phases(0, hasty=hasty) + [
         Phase("lift", _offset(_memo("grasp"), dz=0.15), CLOSE, tol=0.01, max_steps=60),
         Phase("hold", _offset(_memo("grasp"), dz=0.15), CLOSE, tol=0.0, max_steps=10**9),
     ]
 
 
-def _stack() -> list[Phase]:
+def _stack(hasty: bool) -> list[Phase]:
     # cubeA (red, half-size 0.02) onto cubeB (green, half-size 0.025).
     def over_b(dz: float):
         # Put cubeA (not the gripper) dz above cubeB's centre: eef + (target_A - A).
@@ -248,7 +294,7 @@ def _stack() -> list[Phase]:
         return memo["yaw"]
 
     stacked_dz = 0.025 + 0.02 + 0.004
-    return _grasp_phases(0, yaw=grasp_yaw) + [
+    return _grasp_phases(0, yaw=grasp_yaw, hasty=hasty) + [
         Phase("lift", _offset(_memo("grasp"), dz=0.10), CLOSE, tol=0.015, max_steps=40),
         Phase("over_b", over_b(stacked_dz + 0.05), CLOSE, tol=0.008, max_steps=60, speed=0.7),
         Phase(
@@ -265,13 +311,13 @@ def _stack() -> list[Phase]:
     ]
 
 
-def _pick_place_can() -> list[Phase]:
+def _pick_place_can(hasty: bool) -> list[Phase]:
     def travel(obs: Observation, memo: dict) -> np.ndarray:
         return np.array([*memo["grasp"][:2], _CAN_TRAVEL_Z])
 
     drop_high = np.array([*_CAN_DROP_XY, _CAN_TRAVEL_Z])
     drop_low = np.array([*_CAN_DROP_XY, _CAN_DROP_Z])
-    return _grasp_phases(0, above=0.08, grasp_dz=0.0) + [
+    return _grasp_phases(0, above=0.08, grasp_dz=0.0, hasty=hasty) + [
         Phase("lift", travel, CLOSE, tol=0.02, max_steps=60, speed=0.6),
         Phase("transport", lambda o, m: drop_high, CLOSE, tol=0.02, max_steps=150, speed=0.7),
         Phase("lower", lambda o, m: drop_low, CLOSE, tol=0.015, max_steps=40, speed=0.4),
@@ -287,28 +333,26 @@ def _pick_place_can() -> list[Phase]:
     ]
 
 
-_BUILDERS: dict[str, Callable[[], list[Phase]]] = {
+_BUILDERS: dict[str, Callable[[bool], list[Phase]]] = {
     "Lift": _lift,
     "Stack": _stack,
     "PickPlaceCan": _pick_place_can,
 }
 
 
-def make_expert(task: str) -> Expert:
-    """The scripted expert for registered task ``task``.
+def make_robosuite_expert(spec: TaskSpec, strategy: Strategy = "direct") -> WaypointExpert:
+    """The scripted expert of robosuite task ``spec`` following ``strategy`` (build any task's with
+    :func:`pave_core.sim.families.make_expert`).
 
     Raises:
-        UnknownTaskError: for an unregistered task name.
-        NotImplementedError: for a registered task without an expert.
+        NotImplementedError: for a task without an expert.
+        ValueError: for an unknown strategy.
     """
-    spec = get_task(task)
-    if spec.family == "libero":
-        # Imported here: libero_experts builds on this module.
-        from pave_core.sim.libero_experts import make_libero_expert
-
-        return make_libero_expert(spec)
+    if strategy not in STRATEGIES:
+        raise ValueError(f"unknown expert strategy {strategy!r}; known: {list(STRATEGIES)}")
     try:
         builder = _BUILDERS[spec.name]
     except KeyError:
         raise NotImplementedError(f"no scripted expert for task {spec.name!r}") from None
-    return WaypointExpert(spec.name, builder())
+    phases = builder(strategy == "hasty")
+    return WaypointExpert(spec.name, _detour_phases() + phases if strategy == "detour" else phases)

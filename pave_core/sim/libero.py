@@ -320,15 +320,9 @@ def _interest_reader(env: Any) -> Callable[[], np.ndarray]:
     return read
 
 
-def object_body_ids(env: Any) -> list[int]:
-    """Body ids of the task's movable objects of interest (those with a free joint: not fixtures, not
-    regions), in bddl order: what the robustness suite's object-layout shift moves."""
-    return [env.obj_body_id[name] for name in env.obj_of_interest if name in env.objects_dict]
-
-
 class LiberoEnv(SimEnv):
     """A LIBERO task behind :class:`SimEnv`'s interface. Build it with
-    :func:`pave_core.sim.env.make_env` (``make_env("libero_object.0")``)."""
+    :func:`pave_core.sim.families.make_env` (``make_env("libero_object.0")``)."""
 
     #: The flattened MuJoCo state (time, qpos, qvel) the last reset placed, before its settle steps:
     #: for a heldout id exactly LIBERO's fixed init state, else the sampled placement (the format of
@@ -366,6 +360,12 @@ class LiberoEnv(SimEnv):
 
     def _object_reader(self) -> Callable[[], np.ndarray]:
         return _interest_reader(self._env)
+
+    def object_body_ids(self) -> list[int]:
+        """Body ids of the task's movable objects of interest (those with a free joint: not fixtures,
+        not regions), in bddl order."""
+        env = self._env
+        return [env.obj_body_id[name] for name in env.obj_of_interest if name in env.objects_dict]
 
     def _reset_state(self, init_state_id: int) -> None:
         k = fixed_state_index(init_state_id)  # raises before touching the sim for offsets >= 50

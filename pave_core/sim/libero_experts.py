@@ -214,7 +214,7 @@ def libero_object_expert(task: str, obj: str) -> WaypointExpert:
 
 
 def make_libero_expert(spec: TaskSpec) -> WaypointExpert:
-    """The scripted expert for LIBERO task ``spec`` (``experts.make_expert`` sends LIBERO tasks here).
+    """The scripted expert for LIBERO task ``spec`` (``families.make_expert`` sends LIBERO tasks here).
 
     Raises:
         NotImplementedError: a task outside libero_object (no expert yet).

@@ -32,7 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pave_core.sim.env import Observation, SimEnv, StepResult, make_env, object_body_ids
+from pave_core.sim.env import Observation, SimEnv, StepResult
+from pave_core.sim.families import make_env
 from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS, get_task, liberopro_variant
 
 # Scene materials of robosuite's tabletop arenas (those present in a model are tinted).
@@ -184,7 +185,7 @@ class ObjectLayout(Perturbation):
 
     def attach(self, env: SimEnv) -> None:
         model = _model(env)
-        joints = [model.body_jntadr[body] for body in object_body_ids(env.task, env.raw)]
+        joints = [model.body_jntadr[body] for body in env.object_body_ids()]
         self.qpos_addresses = [int(model.jnt_qposadr[j]) for j in joints]
 
     def after_reset(self, env: SimEnv, rng: np.random.Generator) -> bool:

@@ -20,6 +20,7 @@ registry by ``scripts/libero_table.py`` (and checked against it by ``tests/sim/t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 from pave_core.sim.libero_table import LIBERO_PRO_TASKS, LIBERO_TASKS
 
@@ -29,6 +30,8 @@ __all__ = [
     "LIBERO_HORIZONS",
     "LIBERO_PRO_DIMENSIONS",
     "LIBERO_PRO_SUITES",
+    "STRATEGIES",
+    "Strategy",
     "TaskSpec",
     "TASKS",
     "UnknownTaskError",
@@ -111,6 +114,12 @@ class TaskSpec:
 
 #: LIBERO suites with a scripted expert (pave_core/sim/libero_experts.py), so with demonstrations.
 SCRIPTED_LIBERO_SUITES = ("libero_object",)
+
+#: The strategies a robosuite task's scripted expert can follow (pave_core/sim/experts.py: direct,
+#: detour, hasty); LIBERO's experts are direct only. Here, not there, so params can be checked
+#: without importing the experts.
+Strategy = Literal["direct", "detour", "hasty"]
+STRATEGIES: tuple[Strategy, ...] = get_args(Strategy)
 
 
 def libero_task_name(suite: str, index: int) -> str:

@@ -15,7 +15,7 @@ if importlib.util.find_spec("robosuite") is None or importlib.util.find_spec("mu
 
 @pytest.fixture(scope="session")
 def lift_env():
-    from pave_core.sim.env import make_env
+    from pave_core.sim.families import make_env
 
     with make_env("Lift") as env:
         yield env
@@ -23,7 +23,7 @@ def lift_env():
 
 @pytest.fixture(scope="session")
 def stack_env():
-    from pave_core.sim.env import make_env
+    from pave_core.sim.families import make_env
 
     with make_env("Stack") as env:
         yield env

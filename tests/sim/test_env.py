@@ -7,7 +7,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from pave_core.sim.env import Observation, make_env
+from pave_core.sim.env import Observation
+from pave_core.sim.families import make_env
 from tests.observations import FIELDS, assert_same, rollout
 
 pytestmark = pytest.mark.sim
@@ -107,7 +108,7 @@ def test_reset_determinism_fresh_process(lift_env):
     code = (
         "import hashlib, numpy as np\n"
         "from tests.sim.test_env import rollout, digest\n"
-        "from pave_core.sim.env import make_env\n"
+        "from pave_core.sim.families import make_env\n"
         "with make_env('Lift') as env:\n"
         "    print(digest(rollout(env, 5, n_steps=5)))\n"
     )

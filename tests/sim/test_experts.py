@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from pave_core.sim.env import make_env
-from pave_core.sim.experts import make_expert
+from pave_core.sim.families import make_env, make_expert
 from pave_core.sim.tasks import get_task
 from pave_core.sim.experts import finger_axis_angle
 

@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("libero", reason="LIBERO not installed (the 'libero' extra)")
 
 from pave_core.episodes.splits import SPLIT_BLOCK, init_state_ids, split_of  # noqa: E402
-from pave_core.sim.env import make_env, object_body_ids  # noqa: E402
+from pave_core.sim.families import make_env  # noqa: E402
 from pave_core.sim.tasks import LIBERO_HORIZONS, TASKS, get_task  # noqa: E402
 from tests.observations import FIELDS, assert_same, rollout  # noqa: E402
 
@@ -88,7 +88,7 @@ def test_observation_contract(env):
     # objects of interest: the alphabet soup, then the basket (bddl order), root-body positions
     assert env.raw.obj_of_interest == ["alphabet_soup_1", "basket_1"]
     assert o.object_pos.shape == (6,) and o.object_pos.dtype == np.float64
-    ids = object_body_ids(TASK, env.raw)
+    ids = env.object_body_ids()
     np.testing.assert_array_equal(o.object_pos, env.raw.sim.data.body_xpos[ids].reshape(-1))
     # agentview is upright: the floor (and the objects on it) fill the bottom rows, the robot's base
     # and the dark background the top
@@ -188,7 +188,7 @@ def test_objects_of_interest_with_a_region():
         expected = np.concatenate([raw.sim.data.body_xpos[raw.obj_body_id["wine_bottle_1"]], raw.sim.data.site_xpos[site]])
         np.testing.assert_array_equal(o.object_pos, expected)
         # only the movable one has a body a layout shift may move
-        assert object_body_ids("libero_goal.2", raw) == [raw.obj_body_id["wine_bottle_1"]]
+        assert goal.object_body_ids() == [raw.obj_body_id["wine_bottle_1"]]
         assert o.agentview.shape == (64, 64, 3) and not o.agentview.any()  # render=False: blank images
 
 

@@ -11,7 +11,8 @@ import pytest
 pytest.importorskip("libero", reason="LIBERO not installed (the 'libero' extra)")
 
 from pave_core.episodes.splits import init_state_ids  # noqa: E402
-from pave_core.sim.experts import finger_axis_angle, make_expert  # noqa: E402
+from pave_core.sim.experts import finger_axis_angle  # noqa: E402
+from pave_core.sim.families import make_expert  # noqa: E402
 from pave_core.sim.libero_experts import GRASPS, libero_object_name  # noqa: E402
 from pave_core.sim.tasks import get_task, task_names  # noqa: E402
 
@@ -22,7 +23,7 @@ TASK = "libero_object.1"
 
 @pytest.fixture(scope="module")
 def env():
-    from pave_core.sim.env import make_env
+    from pave_core.sim.families import make_env
 
     with make_env(TASK, render=False) as e:
         yield e

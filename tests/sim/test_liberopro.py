@@ -10,7 +10,7 @@ pytest.importorskip("libero", reason="LIBERO not installed (the 'libero' extra)"
 pytest.importorskip("liberopro", reason="LIBERO-PRO's files not installed (the 'libero' extra)")
 
 from pave_core.episodes.splits import init_state_ids  # noqa: E402
-from pave_core.sim.env import make_env  # noqa: E402
+from pave_core.sim.families import make_env  # noqa: E402
 from pave_core.sim.libero import fixed_init_states, libero_bddl_file, liberopro_file  # noqa: E402
 from pave_core.sim.tasks import LIBERO_PRO_SUITES, TASKS, UnknownTaskError, get_task  # noqa: E402
 

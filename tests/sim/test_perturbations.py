@@ -4,7 +4,7 @@ dimension, and nothing else; draws are a pure function of (seed, dimension, task
 import numpy as np
 import pytest
 
-from pave_core.sim.env import make_env
+from pave_core.sim.families import make_env
 from pave_core.sim.perturbations import DIMENSIONS, PerturbedEnvSpec
 from tests.observations import FIELDS
 

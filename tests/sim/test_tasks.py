@@ -2,8 +2,7 @@ import dataclasses
 
 import pytest
 
-from pave_core.sim.env import make_env
-from pave_core.sim.experts import make_expert
+from pave_core.sim.families import make_env, make_expert
 from pave_core.sim.tasks import TASKS, TaskSpec, UnknownTaskError, get_task
 
 pytestmark = pytest.mark.sim
