@@ -23,6 +23,8 @@ cluster:
 collect_demo:
   episodes_per_task: 100
   workers: 2
+  strategies:
+  - direct
 model:
   preset: tiny
   encoder: dinov2
@@ -71,6 +73,7 @@ evaluate:
   episodes_per_task: 50
   execute_steps: 20
   condition: positive
+  guidance: 1.0
   seed: 0
   workers: 2
   gifs_per_task: 2
@@ -102,6 +105,7 @@ collect_rollouts:
   action_noise_scale: spread
   action_noise_hold: step
   attempts_per_state: 1
+  guidance: 1.0
 critic:
   kind: distributional
   steps: 1500

@@ -40,10 +40,14 @@ cluster:
   max_retries: 2
 
 collect_demo:
-  # Scripted expert demonstrations per task (the `demo` split).
+  # Initial states demonstrated per task (the `demo` split), each once per strategy below.
   episodes_per_task: 100
   # Simulator worker processes; episodes are byte-identical whatever this is.
   workers: 2
+  # Scripted strategies (pave_core/sim/experts.py): direct (fast, reliable), detour (succeeds,
+  # about twice as long on Lift), hasty (skips the alignment, fails on about half the states).
+  # Several give the demonstrations different behaviours at the same state (profile choices).
+  strategies: [direct]
 
 model:
   # tiny: the CPU default (same transformers/peft classes at tiny sizes); paper: Table 1 sizes.
@@ -139,6 +143,9 @@ evaluate:
   execute_steps: 20
   # Advantage condition at test time (paper: positive; Table 8 also reports null and negative).
   condition: positive
+  # Classifier-free guidance w at every Euler step, v = v_null + w (v_cond - v_null): 1 is the
+  # paper (no guidance, the same bytes), 0 the null condition, above 1 extrapolates from null.
+  guidance: 1.0
   seed: 0
   workers: 2
   # Held-out episodes per task saved as GIF (both views side by side) in data/r<R>/media.
@@ -192,6 +199,8 @@ collect_rollouts:
   # Rollouts from each initial state, each with its own sampling noise (episodes_per_task in all):
   # above 1, one start carries both outcomes and only the advantage label tells its chunks apart.
   attempts_per_state: 1
+  # Classifier-free guidance w of the acting actor (as evaluate.guidance).
+  guidance: 1.0
 
 critic:
   # distributional: 201 two-hot bins on [-1, 0] (paper); scalar: regression (Table 12 ablation).
@@ -223,7 +232,9 @@ relabel:
   top_fraction: 0.3
   # critic: the paper's labels. Controls (conf/ablations.yaml): unlabelled (Table 8's multi-round
   # BC, every chunk null), success_filtered (demos + successful rollouts, null), oracle (chunks of
-  # successful episodes positive, of failed ones negative). Evaluate the null ones with null.
+  # successful episodes positive, of failed ones negative), oracle_strategy (the choices profile's
+  # known answer: chunks of episodes that went direct positive, of any other strategy negative,
+  # demonstrations included). Evaluate the null ones with null.
   mode: critic
   # false: a task whose pooled episodes all had one outcome is trained under null (its critic
   # targets depend on t alone, so a ranking would be noise), with a warning.

@@ -34,9 +34,9 @@ from pave_core.episodes.manifest import MANIFEST_FILE, manifest_row, write_manif
 from pave_core.episodes.mcap_episode import CorruptEpisodeError, EpisodeMeta, EpisodeWriter, read_episode
 from pave_core.episodes.splits import SPLIT_BLOCK, SPLITS, episode_id
 from pave_core.ray_backend import RayBackend, TaskLost, ray_map
-from pave_core.sim.env import make_env
-from pave_core.sim.experts import make_expert
-from pave_core.sim.tasks import get_task
+from pave_core.sim.behaviour import episode_behaviour
+from pave_core.sim.families import make_env, make_expert
+from pave_core.sim.tasks import Strategy, get_task
 
 EPISODES_DIR = "episodes"
 CORRECTION_POLICY_VERSION = "expert"  # the scripted expert that corrects stalled rollouts
@@ -46,13 +46,15 @@ _ATTEMPT_SEED_STRIDE = len(SPLITS) * SPLIT_BLOCK
 
 @dataclass(frozen=True)
 class EpisodeJob:
-    """One episode: ``task`` from initial state ``init_state_id``; ``attempt`` numbers the rollouts
-    of one state (the same start, each with its own controller noise)."""
+    """One episode: ``task`` from initial state ``init_state_id``; ``attempt`` numbers the episodes
+    of one state (rollouts, each with its own controller noise, or demonstrations, one per
+    ``strategy`` the scripted expert follows; None for a policy)."""
     task: str
     init_state_id: int
     split: str
     round: int
     attempt: int = 0
+    strategy: Strategy | None = None
 
     @property
     def episode_id(self) -> str:
@@ -81,7 +83,8 @@ class Controller(Protocol):
 
 
 class ControllerSpec(Protocol):
-    """A picklable recipe for a controller, built once per task inside each worker."""
+    """A picklable recipe for a controller, built once per task inside each worker (and per
+    strategy, for the scripted experts: ``build(task, strategy)`` where a job names one)."""
 
     policy_version: str
     action_source: str  # what its controller's is
@@ -93,8 +96,9 @@ class _ExpertController:
     """A scripted expert: the demonstrations' controller, or (``action_source`` "correction") the
     one that takes a stalled rollout over."""
 
-    def __init__(self, task: str, policy_version: str, action_source: str = "expert") -> None:
-        self.expert, self.policy_version, self.action_source = make_expert(task), policy_version, action_source
+    def __init__(self, task: str, policy_version: str, action_source: str = "expert",
+                 strategy: Strategy = "direct") -> None:
+        self.expert, self.policy_version, self.action_source = make_expert(task, strategy), policy_version, action_source
 
     def reset(self, observation, episode_seed: int, instruction: str) -> None:
         self.expert.reset(observation)  # scripted experts are deterministic
@@ -108,11 +112,13 @@ class _ExpertController:
 
 @dataclass(frozen=True)
 class ExpertSpec:
+    """The scripted experts; a job's ``strategy`` picks which one acts (build(task, strategy))."""
+
     policy_version: str = "expert"
     action_source = "expert"
 
-    def build(self, task: str) -> Controller:
-        return _ExpertController(task, self.policy_version)
+    def build(self, task: str, strategy: Strategy = "direct") -> Controller:
+        return _ExpertController(task, self.policy_version, strategy=strategy)
 
 
 class EnvSpec(Protocol):
@@ -175,6 +181,7 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
     writer = EpisodeWriter(path)
     outcome, steps = "failure", 0
     acting = controller
+    eef, objects, actions = [], [], []  # the privileged trajectory the behaviour is read from
     try:
         try:
             observation = env.reset(job.init_state_id)
@@ -185,6 +192,8 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
             writer.abort()
             raise
         writer.add_observation(observation)
+        eef.append(observation.eef_pos)
+        objects.append(observation.object_pos)
         for _ in range(settings.horizons[job.task]):
             try:
                 action = np.asarray(acting.act(observation), dtype=np.float32)
@@ -204,6 +213,9 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
             writer.add_step(np.clip(action, -1.0, 1.0), result.reward, result.success,
                             acting.action_source, acting.policy_version)
             writer.add_observation(obs)
+            eef.append(obs.eef_pos)
+            objects.append(obs.object_pos)
+            actions.append(np.clip(action, -1.0, 1.0))
             observation = obs
             steps += 1
             if result.success:
@@ -217,7 +229,9 @@ def run_episode(env, controller: Controller, job: EpisodeJob, settings: CollectS
             init_state_id=job.init_state_id, split=job.split, round=job.round,
             policy_version=controller.policy_version, action_source=controller.action_source,
             outcome=outcome, length=steps, config_hash=settings.config_hash,
-            image_size=settings.env.image_size)
+            image_size=settings.env.image_size, strategy=job.strategy,
+            behaviour=episode_behaviour(job.task, np.array(eef), np.array(objects),
+                                        np.array(actions, np.float32).reshape(-1, 7)))
         writer.finish(meta)
         return meta
     except BaseException:
@@ -262,13 +276,14 @@ def _release(env) -> None:
 
 
 class _Worker:
-    """Per-process state: one simulator and controller at a time, rebuilt when the task changes."""
+    """Per-process state: one simulator at a time, rebuilt when the task changes, and its task's
+    controller for each strategy the jobs name."""
 
     def __init__(self, spec: ControllerSpec, settings: CollectSettings, staging: Path) -> None:
         self.spec, self.settings, self.staging = spec, settings, staging
         self.task: str | None = None
         self.env = None
-        self.controller: Controller | None = None
+        self.controllers: dict[Strategy | None, Controller] = {}
         self.corrector: Controller | None = None
 
     def __call__(self, job: EpisodeJob) -> EpisodeMeta:
@@ -276,12 +291,15 @@ class _Worker:
             if self.env is not None:
                 _release(self.env)
             self.env = _simulator(self.settings.env, job.task)
-            self.controller = self.spec.build(job.task)
+            self.controllers = {}
             if self.settings.correct_after:
                 self.corrector = _ExpertController(job.task, CORRECTION_POLICY_VERSION, "correction")
             self.task = job.task
+        if job.strategy not in self.controllers:
+            self.controllers[job.strategy] = (self.spec.build(job.task) if job.strategy is None
+                                              else self.spec.build(job.task, job.strategy))
         path = self.staging / EPISODES_DIR / f"{job.episode_id}.mcap"
-        return run_episode(self.env, self.controller, job, self.settings, path, self.corrector)
+        return run_episode(self.env, self.controllers[job.strategy], job, self.settings, path, self.corrector)
 
     def close(self) -> None:
         if self.env is not None:

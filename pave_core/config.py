@@ -15,8 +15,8 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from pave_core.artifacts import sha256_json
-from pave_core.sim.tasks import (LIBERO_FIXED_STATES, LIBERO_PRO_DIMENSIONS, SCRIPTED_LIBERO_SUITES, get_task,
-                                  liberopro_variant)
+from pave_core.sim.tasks import (LIBERO_FIXED_STATES, LIBERO_PRO_DIMENSIONS, SCRIPTED_LIBERO_SUITES, Strategy,
+                                  get_task, liberopro_variant)
 
 
 class ConfigError(ValueError):
@@ -110,8 +110,21 @@ class ClusterParams(_Section):
 
 
 class CollectDemoParams(_Section):
-    episodes_per_task: int = Field(default=50, ge=1, le=100_000, description="Scripted demos per task.")
+    episodes_per_task: int = Field(default=50, ge=1, le=100_000, description=(
+        "Initial states demonstrated per task (each once per strategy)."))
     workers: int = Field(default=2, ge=1, le=64, description="Simulator worker processes.")
+    strategies: list[Strategy] = Field(default=["direct"], min_length=1, description=(
+        "Scripted strategies every demonstrated state is shown with, one episode each (pave_core/sim/"
+        "experts.py): direct (fast, reliable), detour (succeeds, about twice as long on Lift), hasty "
+        "(skips the alignment, fails on about half the states). More than one gives the demonstrations "
+        "different behaviours at the same state (conf/profile/choices.yaml)."))
+
+    @field_validator("strategies")
+    @classmethod
+    def _distinct_strategies(cls, strategies: list[str]) -> list[str]:
+        if len(set(strategies)) != len(strategies):
+            raise ValueError(f"strategies listed twice: {strategies} (an expert repeats itself exactly)")
+        return strategies
 
 
 # H, the actor's action chunk (Table 1: 20 x 7). Both model presets use it, and the N-step
@@ -121,6 +134,14 @@ ACTION_CHUNK = 20
 
 ActionNoiseScale = Literal["spread", "action"]  # pave_core.policy.PolicyController
 ActionNoiseHold = Literal["step", "chunk"]
+
+
+def _guidance_field() -> Any:
+    return Field(default=1.0, ge=0.0, le=10.0, description=(
+        "Classifier-free guidance weight w at every Euler step: v = v_null + w (v_cond - v_null) "
+        "(pave_core/models/action_expert.py). 1 is the paper (the conditional velocity alone, the same "
+        "bytes as without guidance), 0 the null condition's; above 1 extrapolates away from null (both "
+        "branches in one batch)."))
 
 
 class CollectRolloutsParams(_Section):
@@ -155,6 +176,8 @@ class CollectRolloutsParams(_Section):
         "Rollouts from each initial state, each with its own sampling noise; episodes_per_task of them "
         "in all, from episodes_per_task / attempts_per_state states. Above 1, chunks from one start carry "
         "both outcomes, so only the advantage label tells them apart. 1 = a fresh state per rollout."))
+
+    guidance: float = _guidance_field()
 
     @model_validator(mode="after")
     def _attempts_divide_the_episodes(self) -> "CollectRolloutsParams":
@@ -197,7 +220,7 @@ class AdvantageParams(_Section):
         "Allow n_step to differ from the action chunk H (an ablation; the paper ties N = H)."))
 
 
-RelabelMode = Literal["critic", "unlabelled", "success_filtered", "oracle"]  # pave_core.labels.label_table
+RelabelMode = Literal["critic", "unlabelled", "success_filtered", "oracle", "oracle_strategy"]  # labels.label_table
 
 
 class RelabelParams(_Section):
@@ -206,7 +229,9 @@ class RelabelParams(_Section):
     mode: RelabelMode = Field(default="critic", description=(
         "critic: the paper's top-fraction labels. Controls: unlabelled (multi-round BC, every chunk "
         "null, Table 8), success_filtered (BC on demos and successful rollouts, null), oracle "
-        "(chunks of successful episodes positive, of failed ones negative: the ceiling for a critic)."))
+        "(chunks of successful episodes positive, of failed ones negative: the ceiling for a critic), "
+        "oracle_strategy (the known answer of the choices regime: every chunk of an episode that followed "
+        "the direct strategy positive, of any other negative, demonstrations included)."))
     label_without_outcome_variance: bool = Field(default=False, description=(
         "Rank a task's chunks even when every pooled episode of it had the same outcome. Off: such a "
         "task's chunks are trained under null (its critic targets depend on t alone, so a ranking "
@@ -362,6 +387,7 @@ class EvaluateParams(_Section):
         "Actions of each 20-step chunk executed before replanning (Table 1: 20)."))
     condition: Literal["positive", "null", "negative"] = Field(
         default="positive", description="Advantage condition at test time (paper: positive).")
+    guidance: float = _guidance_field()
     seed: int = Field(default=0, description="Seed of the flow-sampling noise.")
     workers: int = Field(default=2, ge=1, le=64)
     gifs_per_task: int = Field(default=2, ge=0, description="Held-out episodes per task saved as GIF (data/r<R>/media).")
@@ -444,6 +470,14 @@ class Params(_Section):
             raise ValueError(f"LIBERO tasks {libero} have {LIBERO_FIXED_STATES} fixed held-out init states, but "
                              f"evaluate/robustness ask for {wanted} per task; set evaluate.episodes_per_task "
                              f"and robustness.episodes_per_task <= {LIBERO_FIXED_STATES}")
+        return self
+
+    @model_validator(mode="after")
+    def _strategies_exist(self) -> "Params":
+        libero = self.sim.libero_tasks
+        if libero and self.collect_demo.strategies != ["direct"]:
+            raise ValueError(f"collect_demo.strategies: LIBERO tasks {libero} have a direct expert only; "
+                             f"set it to [direct] (got {self.collect_demo.strategies})")
         return self
 
     @model_validator(mode="after")

@@ -15,7 +15,8 @@ Files of a features artifact:
                          instead of ``targets``: the targets are formed when training gathers them
                          (``PairedTargets``), at a sixth of the bytes with the paper's 5 targets
   frames.parquet         one row per anchor: episode_id, task, t, feature_row (its ``current``
-                         row), proprio, action, segment, plus episode fields (length, outcome, ...)
+                         row), proprio, action, segment, plus episode fields (length, outcome,
+                         strategy, behaviour, ...)
   targets_index.parquet  episode_id, t, horizon, target_t, valid, target_row (null when invalid)
   encoder.safetensors    the frozen encoder's weights, so the online actor embeds frames exactly
                          as the features were embedded (random-init tiny encoders included)
@@ -52,6 +53,7 @@ ENCODER_FILE = "encoder.safetensors"
 FRAMES_SCHEMA = pa.schema([
     ("episode_id", pa.string()), ("task", pa.string()), ("instruction", pa.string()),
     ("t", pa.int32()), ("length", pa.int32()), ("outcome", pa.string()),
+    ("strategy", pa.string()), ("behaviour", pa.string()),
     ("action_source", pa.string()), ("policy_version", pa.string()), ("round", pa.int32()),
     ("segment", pa.int32()), ("feature_row", pa.int64()),
     ("proprio", pa.list_(pa.float32(), 9)), ("action", pa.list_(pa.float32(), 7)),
@@ -164,6 +166,7 @@ def _encode_episode(episode: Episode, encoder: FrozenVisualEncoder, local_offset
         acc.frames.append({
             "episode_id": meta.episode_id, "task": meta.task, "instruction": meta.instruction,
             "t": step, "length": length, "outcome": meta.outcome,
+            "strategy": meta.strategy, "behaviour": meta.behaviour,
             "action_source": episode.action_source[step], "policy_version": episode.policy_version[step],
             "round": meta.round, "segment": int(segments[step]), "feature_row": acc.num_current + step,
             "proprio": episode.proprio[step].tolist(), "action": episode.actions[step].tolist()})

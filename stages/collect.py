@@ -1,4 +1,5 @@
-"""collect (round 0): scripted demonstrations into data/demo (episodes/*.mcap + manifest.parquet)."""
+"""collect (round 0): scripted demonstrations into data/demo (episodes/*.mcap + manifest.parquet):
+each demonstrated state once per collect_demo.strategies entry (attempt k follows the k-th)."""
 
 from __future__ import annotations
 
@@ -41,8 +42,10 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     if existing_output(dest, chash) is not None:
         return dest
     sim = params.sim
-    jobs = [EpisodeJob(task, state, "demo", 0)
-            for task in sim.tasks for state in init_state_ids("demo", params.collect_demo.episodes_per_task)]
+    demo = params.collect_demo
+    jobs = [EpisodeJob(task, state, "demo", 0, attempt, strategy)
+            for task in sim.tasks for state in init_state_ids("demo", demo.episodes_per_task)
+            for attempt, strategy in enumerate(demo.strategies)]
     workers = params.collect_demo.workers
     return collect_to_artifact(dest, jobs, ExpertSpec(), settings_for(sim, chash), workers=workers, stage="collect",
                                round=0, backend=rollout_backend(params.cluster, workers, "cpu"))

@@ -34,7 +34,8 @@ def test_collection_artifact_and_manifest(tmp_path):
     artifact.verify()
     manifest = read_manifest(artifact, "demo")
     assert manifest.columns == ["episode_id", "task", "instruction", "init_state_id", "split", "round",
-                                "policy_version", "action_source", "outcome", "length", "file", "sha256"]
+                                "policy_version", "action_source", "outcome", "length", "strategy", "behaviour", "file",
+                                "sha256"]
     assert manifest.height == 8 and set(manifest["outcome"]) == {"success"}
     assert manifest.filter(pl.col("init_state_id") == 2)["length"].to_list() == [5, 5]  # 3 + 2 % 4
     row = manifest.row(0, named=True)

@@ -25,6 +25,8 @@ MANIFEST_SCHEMA = pa.schema([
     ("action_source", pa.string()),
     ("outcome", pa.string()),
     ("length", pa.int32()),
+    ("strategy", pa.string()),  # the scripted expert's strategy; null for a policy's episode
+    ("behaviour", pa.string()),  # the strategy its trajectory followed (pave_core/sim/behaviour.py)
     ("file", pa.string()),  # path inside the collection artifact
     ("sha256", pa.string()),
 ])

@@ -58,14 +58,22 @@ class EpisodeMeta:
     length: int  # number of actions; there are length + 1 observations
     config_hash: str
     image_size: int
+    # The scripted expert's strategy (pave_core/sim/experts.py); None when a policy acted.
+    strategy: str | None = None
+    # The strategy the trajectory followed, as pave_core/sim/behaviour.py reads it; None where the
+    # task has no strategies (LIBERO) or the episode was lost before it observed anything.
+    behaviour: str | None = None
 
     def to_strings(self) -> dict[str, str]:
-        return {key: str(value) for key, value in asdict(self).items()}
+        """MCAP metadata values must be strings: None is written as the empty string."""
+        return {key: "" if value is None else str(value) for key, value in asdict(self).items()}
 
     @classmethod
     def from_strings(cls, data: dict[str, str]) -> "EpisodeMeta":
         ints = {"init_state_id", "round", "length", "image_size"}
-        return cls(**{f.name: int(data[f.name]) if f.name in ints else data[f.name] for f in fields(cls)})
+        optional = {"strategy", "behaviour"}  # absent from episodes written before they existed
+        return cls(**{f.name: int(data[f.name]) if f.name in ints
+                      else (data.get(f.name) or None) if f.name in optional else data[f.name] for f in fields(cls)})
 
 
 class MissingImagesError(ValueError):
