@@ -4,7 +4,9 @@ Loads the frozen encoder, projector, LoRA backbone, placeholders and flow action
 nothing else: the local and multi-horizon predictors are neither built nor read from the
 checkpoint, and no paired-future encoder or critic exists here. The condition is fixed (positive
 by default, sec. 3.3) and the chunk is sampled with the configured Euler steps (4), the backbone
-running once per chunk; the flow-time conditioning of those steps is computed once at load.
+running once per chunk; the flow-time conditioning of those steps is computed once at load. With a
+guidance weight w other than 1 (and 0), every chunk also reads the null condition, both in one batch,
+and the sampler mixes their velocities (classifier-free guidance); w = 0 is the null condition.
 """
 
 from __future__ import annotations
@@ -31,10 +33,13 @@ _OFFLINE_PREFIXES = ("local_predictor.", "mh_predictor.")
 
 class Policy:
     def __init__(self, actor: WorldActionActor, tokenizer, normalizer: Normalizer,
-                 condition: Condition, seed: int, offline_only_parameters: int, runtime: Runtime = CPU) -> None:
+                 condition: Condition, seed: int, offline_only_parameters: int, runtime: Runtime = CPU,
+                 guidance: float = 1.0) -> None:
         self.runtime = runtime
         self.actor, self.tokenizer, self.normalizer = actor.to(runtime.device).eval(), tokenizer, normalizer
-        self.condition = condition
+        # what the sampler runs: w = 0 is the null condition's velocity alone, and w is void under null
+        self.condition: Condition = "null" if guidance == 0.0 else condition
+        self.guidance = 1.0 if self.condition == "null" else guidance
         # a CPU generator on every device: the same seed gives the same noise on a GPU
         self.generator = torch.Generator().manual_seed(seed)
         with torch.no_grad():  # fixed weights and Euler grid: computed once, not once per chunk
@@ -45,9 +50,11 @@ class Policy:
         self.offline_only_parameters = offline_only_parameters
 
     def _prompt(self, instruction: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """The prompt of the condition, and with guidance the null one after it (2 rows)."""
         if instruction not in self._prompts:
-            self._prompts[instruction] = tuple(t.to(self.runtime.device) for t in
-                                               tokenize_prompts(self.tokenizer, [instruction], [self.condition]))
+            conditions = [self.condition] if self.guidance == 1.0 else [self.condition, "null"]
+            self._prompts[instruction] = tuple(t.to(self.runtime.device) for t in tokenize_prompts(
+                self.tokenizer, [instruction] * len(conditions), conditions))
         return self._prompts[instruction]
 
     @torch.inference_mode()  # ~7% faster than no_grad at batch 1; outputs leave as numpy
@@ -62,15 +69,16 @@ class Policy:
             chunk = self.actor.act(torch.from_numpy(np.ascontiguousarray(observation.agentview))[None].to(device),
                                    torch.from_numpy(np.ascontiguousarray(observation.wrist))[None].to(device),
                                    torch.from_numpy(proprio)[None].to(device), *self._prompt(instruction),
-                                   noise=noise.to(device), time_conditions=self._time_conditions)
+                                   noise=noise.to(device), time_conditions=self._time_conditions,
+                                   guidance=self.guidance)
         return np.clip(chunk[0].float().cpu().numpy() * n.action_std + n.action_mean, -1.0, 1.0)
 
 
 def load_policy(actor_dir: Path | str, condition: Condition = "positive", seed: int = 0, device: str = "cpu",
-                precision: str = "fp32") -> Policy:
+                precision: str = "fp32", guidance: float = 1.0) -> Policy:
     """The deployable actor of ``actor_dir`` with a fixed condition; ``seed`` seeds flow noise.
     ``device`` (auto, cpu, cuda, cuda:N) and ``precision`` (fp32, bf16) are runtime.device and
-    runtime.precision's values."""
+    runtime.precision's values; ``guidance`` is the classifier-free guidance weight w (1: none)."""
     actor_dir = Path(actor_dir)
     saved = ActorConfig.model_validate_json((actor_dir / CONFIG_FILE).read_text())
     # weights 0 = branches not built: the deployed module has no predictor at all
@@ -85,7 +93,7 @@ def load_policy(actor_dir: Path | str, condition: Condition = "positive", seed: 
                 state[key] = weights.get_tensor(key)
     actor.load_state_dict(state, strict=True)
     return Policy(actor, load_tokenizer(actor_dir), Normalizer.load(actor_dir / NORMALIZER_FILE),
-                  condition, seed, offline, Runtime.of(device, precision))
+                  condition, seed, offline, Runtime.of(device, precision), guidance)
 
 
 @dataclass(frozen=True)
@@ -103,23 +111,24 @@ class PolicySpec:
     action_noise: float = 0.0  # exploration (collect_rollouts.action_noise); evaluation acts without
     action_noise_scale: ActionNoiseScale = "spread"
     action_noise_hold: ActionNoiseHold = "step"
+    guidance: float = 1.0  # classifier-free guidance weight w (evaluate.guidance, collect_rollouts.guidance)
     action_source = "policy"
 
     def build(self, task: str) -> "PolicyController":
         # the checkpoint file's identity in the key: an actor retrained at the same path is reloaded
         stat = os.stat(Path(self.actor_dir) / WEIGHTS_FILE)
         policy = _shared_policy(self.actor_dir, (stat.st_ino, stat.st_mtime_ns, stat.st_size), self.condition,
-                                self.device, self.precision)
+                                self.device, self.precision, self.guidance)
         return PolicyController(policy, self.execute_steps, self.policy_version, self.seed, self.action_noise,
                                 self.action_noise_scale, self.action_noise_hold)
 
 
 @functools.lru_cache(maxsize=1)
 def _shared_policy(actor_dir: str, weights_identity: tuple[int, int, int], condition: Condition, device: str,
-                   precision: str) -> Policy:
+                   precision: str, guidance: float) -> Policy:
     """One loaded policy per worker process for every task it rolls out (1.4-2.5 s a load here):
     the controllers share it one at a time, and each episode reseeds its generator."""
-    return load_policy(actor_dir, condition, device=device, precision=precision)
+    return load_policy(actor_dir, condition, device=device, precision=precision, guidance=guidance)
 
 
 class PolicyController:

@@ -1,7 +1,9 @@
 """conditions (round r >= 1): test-condition sensitivity (Table 8). The round's actor on the first
 conditions.episodes_per_task states per task of the evaluation split under each advantage
-condition, positive, negative and null, on the same states: if the labels carry signal and the
-actor reads its condition, positive > null > negative.
+condition, positive, negative and null, on the same states (each under evaluate.guidance): if the
+labels carry signal and the actor reads its condition, positive > null > negative. What the actor
+does under each label (success, steps to success, the share of each strategy it follows:
+pave_core/evaluation.py) is how the project says whether the condition is used.
 
 The condition evaluate already ran under is read from that evaluation (the same actor, states,
 noise seed and horizon give the same episodes); the other two are rolled out into
@@ -82,6 +84,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
             outcomes[condition] = episode_outcomes(manifest)
             metrics[condition] = {**success_metrics(manifest), "artifact": source.hash}
     summary = {"split": ev.split, "episodes_per_task": count, "execute_steps": ev.execute_steps,
+               "guidance": ev.guidance,
                "conditions": metrics, **paired_contrasts(outcomes)}
     write_bytes_atomic(data_root / f"r{round}" / CONDITIONS_FILE,
                        (json.dumps(summary, indent=2, sort_keys=True) + "\n").encode())

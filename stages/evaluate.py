@@ -81,7 +81,7 @@ def evaluation_rollouts(dest: Path, round: int, actor: Artifact, params: Params,
     ev, sim = params.evaluate, params.sim
     spec = PolicySpec(actor_dir=str(actor.path), policy_version=actor.meta["policy_version"],
                       execute_steps=ev.execute_steps, condition=condition or ev.condition, seed=ev.seed,
-                      device=params.runtime.device, precision=params.runtime.precision)
+                      guidance=ev.guidance, device=params.runtime.device, precision=params.runtime.precision)
     collect_to_artifact(dest, jobs, spec, settings_for(sim, chash, env, ev.all_frames), workers=ev.workers,
                         stage=stage, round=round, inputs=[actor], desc=desc,
                         backend=rollout_backend(params.cluster, ev.workers, params.runtime.device),
@@ -115,7 +115,7 @@ def write_metrics(evaluation: Artifact, out: Path, evaluate: EvaluateParams) -> 
     as JSON at ``out`` (metrics*.json), and each episode's outcome beside it (outcomes*.json)."""
     manifest = read_manifest(evaluation, evaluate.split)
     metrics = {**success_metrics(manifest), "artifact": evaluation.hash, "split": evaluate.split,
-               "condition": evaluate.condition, "execute_steps": evaluate.execute_steps}
+               "condition": evaluate.condition, "guidance": evaluate.guidance, "execute_steps": evaluate.execute_steps}
     write_bytes_atomic(out, (json.dumps(metrics, indent=2, sort_keys=True) + "\n").encode())
     write_bytes_atomic(out.with_name(out.name.replace("metrics", "outcomes", 1)),
                        (json.dumps(episode_outcomes(manifest), indent=2, sort_keys=True) + "\n").encode())

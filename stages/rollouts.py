@@ -40,7 +40,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     spec = PolicySpec(actor_dir=str(actor.path), policy_version=actor.meta["policy_version"],
                       execute_steps=rollouts.execute_steps, condition="positive", seed=rollouts.seed,
                       action_noise=rollouts.action_noise, action_noise_scale=rollouts.action_noise_scale,
-                      action_noise_hold=rollouts.action_noise_hold,
+                      action_noise_hold=rollouts.action_noise_hold, guidance=rollouts.guidance,
                       device=params.runtime.device, precision=params.runtime.precision)
     return collect_to_artifact(dest, jobs, spec, settings_for(sim, chash, rollouts=rollouts),
                                workers=rollouts.workers, stage="collect", round=round, inputs=[actor],

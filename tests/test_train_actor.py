@@ -95,6 +95,21 @@ def test_policy_loads_no_offline_weights_and_acts_like_the_actor(trained):
     np.testing.assert_allclose(policy.act(observation, "lift the red cube"), np.clip(expected, -1, 1), atol=1e-5)
 
 
+def test_guidance_one_keeps_the_policys_bytes_and_zero_is_the_null_condition(trained):
+    actor_dir, _, _ = trained
+    observation = FakeEnvSpec(image_size=64).build("Lift").reset(3)
+
+    def chunk(**kwargs):
+        return load_policy(actor_dir, seed=4, **kwargs).act(observation, "lift the red cube")
+
+    plain = chunk()
+    assert np.array_equal(chunk(guidance=1.0), plain)
+    assert np.array_equal(chunk(guidance=0.0), chunk(condition="null"))
+    assert np.array_equal(chunk(condition="null", guidance=3.0), chunk(condition="null"))  # nothing to guide away from
+    guided = chunk(guidance=2.0)
+    assert guided.shape == (20, 7) and not np.allclose(guided, plain, atol=1e-4)
+
+
 def test_mixture_shares_and_target_rows_of_two_parts(trained):
     _, single, _ = trained
     features = load_features(open_artifact(trained[0].parent / "features"))

@@ -1,4 +1,5 @@
-"""Flow-matching action expert u_theta (paper eqs. 2-3) and its Euler sampler."""
+"""Flow-matching action expert u_theta (paper eqs. 2-3) and its Euler sampler, with optional
+classifier-free guidance between the conditional and the null condition's velocity."""
 
 from __future__ import annotations
 
@@ -184,6 +185,13 @@ def euler_time_conditions(expert: ActionExpert, num_steps: int, batch: int = 1) 
             for step in range(num_steps)]
 
 
+def guided_velocity(conditional: Tensor, null: Tensor, guidance: float) -> Tensor:
+    """Classifier-free guidance: v = v_null + w (v_cond - v_null). w = 1 is the conditional velocity
+    (the paper's sampler), w = 0 the null condition's, w > 1 extrapolates away from null (CFGRL;
+    pi*0.6's RECAP names it as an option at deployment)."""
+    return null + guidance * (conditional - null)
+
+
 @torch.no_grad()
 def sample_actions(
     expert: ActionExpert,
@@ -192,20 +200,35 @@ def sample_actions(
     num_steps: int = 4,
     noise: Tensor | None = None,
     time_conditions: list[TimeCondition] | None = None,
+    null_placeholders: Tensor | None = None,
+    guidance: float = 1.0,
 ) -> Tensor:
     """Euler integration of dx/dtau = u_theta from tau=0 (noise) to tau=1 (the action chunk).
 
     M_t and q_t are fixed across steps: the backbone runs once per chunk, and the action expert's
     cross-attention keys and values of them are computed once too. `time_conditions` (from
-    `euler_time_conditions`, for this batch size) replaces `num_steps` when given.
+    `euler_time_conditions`, for this batch size or 1) replaces `num_steps` when given.
+
+    Guidance (w = ``guidance`` != 1) needs the null condition's placeholders M_t^null: every Euler step
+    then runs both branches as one batch of 2B and takes ``guided_velocity``. w = 1 runs the
+    conditional branch alone, so its bytes are the unguided sampler's.
     """
     batch = placeholders.shape[0]
     shape = (batch, expert.step_pos.shape[1], expert.action_out.out_features)
     x = torch.randn(shape, device=placeholders.device, dtype=placeholders.dtype) if noise is None else noise
+    guided = guidance != 1.0
+    if guided and null_placeholders is None:
+        raise ValueError(f"guidance {guidance} needs the null condition's placeholders")
     if time_conditions is None:
-        time_conditions = euler_time_conditions(expert, num_steps, batch)
-    context = expert.context(placeholders, proprio)
+        time_conditions = euler_time_conditions(expert, num_steps, 2 * batch if guided else batch)
     dt = 1.0 / len(time_conditions)
+    if not guided:
+        context = expert.context(placeholders, proprio)
+        for time_condition in time_conditions:
+            x = x + dt * expert.velocity(x, time_condition, context)
+        return x
+    context = expert.context(torch.cat([placeholders, null_placeholders]), torch.cat([proprio, proprio]))
     for time_condition in time_conditions:
-        x = x + dt * expert.velocity(x, time_condition, context)
+        conditional, null = expert.velocity(torch.cat([x, x]), time_condition, context).chunk(2)
+        x = x + dt * guided_velocity(conditional, null, guidance)
     return x

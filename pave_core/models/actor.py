@@ -126,16 +126,24 @@ class WorldActionActor(nn.Module):
         prompt_mask: Tensor,
         noise: Tensor | None = None,
         time_conditions: list[TimeCondition] | None = None,
+        guidance: float = 1.0,
     ) -> Tensor:
         """Deployment: uint8 views (B,H,W,3) -> normalised chunk (B, H, A).
 
         Encoder and backbone run once, then `num_flow_steps` Euler steps of the action expert;
         no predictor, paired-future encoding or critic is executed. Call `.eval()` first.
+        With guidance w != 1 the prompts hold 2B rows, the conditional ones then the null ones, and
+        the backbone reads both as one batch (``sample_actions``' guidance).
         """
         tokens = self._visual_input(self.encoder.encode_current(agentview, wrist))
-        _, placeholders = self.backbone(tokens, prompt_ids, prompt_mask)
+        if guidance == 1.0:
+            _, placeholders = self.backbone(tokens, prompt_ids, prompt_mask)
+            return sample_actions(self.action_expert, placeholders, proprio, self.config.num_flow_steps, noise,
+                                  time_conditions)
+        _, both = self.backbone(torch.cat([tokens, tokens]), prompt_ids, prompt_mask)
+        placeholders, null_placeholders = both.chunk(2)
         return sample_actions(self.action_expert, placeholders, proprio, self.config.num_flow_steps, noise,
-                              time_conditions)
+                              time_conditions, null_placeholders, guidance)
 
     def _visual_input(self, tokens: Tensor) -> Tensor:
         # The blind control (proprio-only) keeps the architecture and sees constant visual tokens.

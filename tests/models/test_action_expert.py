@@ -49,3 +49,32 @@ def test_sampler_computing_context_and_time_conditioning_once_equals_euler_steps
     reused = [sample_actions(expert, placeholders, proprio, noise=noise, time_conditions=precomputed) for _ in range(2)]
     assert chunk.abs().sum() > 0
     assert all(torch.equal(c, x) for c in (chunk, *reused))
+
+
+def test_guidance_one_is_the_unguided_sampler_and_zero_the_null_one(expert):
+    expert.eval()
+    placeholders, null = torch.randn(BATCH, PLACEHOLDERS, CONTEXT_DIM), torch.randn(BATCH, PLACEHOLDERS, CONTEXT_DIM)
+    proprio, noise = torch.randn(BATCH, PROPRIO_DIM), torch.randn(BATCH, 20, 7)
+    plain = sample_actions(expert, placeholders, proprio, noise=noise)
+    assert torch.equal(sample_actions(expert, placeholders, proprio, noise=noise, null_placeholders=null,
+                                      guidance=1.0), plain)
+    unconditional = sample_actions(expert, null, proprio, noise=noise)
+    torch.testing.assert_close(sample_actions(expert, placeholders, proprio, noise=noise, null_placeholders=null,
+                                              guidance=0.0), unconditional, atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match="null condition's placeholders"):
+        sample_actions(expert, placeholders, proprio, noise=noise, guidance=2.0)
+
+
+def test_guided_sampling_in_one_batch_equals_two_passes_per_euler_step(expert):
+    expert.eval()
+    placeholders, null = torch.randn(BATCH, PLACEHOLDERS, CONTEXT_DIM), torch.randn(BATCH, PLACEHOLDERS, CONTEXT_DIM)
+    proprio, noise, w = torch.randn(BATCH, PROPRIO_DIM), torch.randn(BATCH, 20, 7), 2.5
+    x = noise.clone()
+    with torch.no_grad():
+        for step in range(4):
+            tau = torch.full((BATCH,), step * 0.25)
+            conditional, unconditional = expert(x, tau, placeholders, proprio), expert(x, tau, null, proprio)
+            x = x + 0.25 * (unconditional + w * (conditional - unconditional))
+    guided = sample_actions(expert, placeholders, proprio, noise=noise, null_placeholders=null, guidance=w)
+    torch.testing.assert_close(guided, x, atol=1e-5, rtol=0)
+    assert not torch.allclose(guided, sample_actions(expert, placeholders, proprio, noise=noise), atol=1e-3)
