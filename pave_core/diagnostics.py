@@ -12,6 +12,9 @@ cross-fitted (each episode scored by critics that never trained on it):
   with several attempts per initial state, ``within_start_auc`` compares attempts of one start
   only, where the state cannot be what the advantage ranks;
 - positives by outcome: how the labels split successful and failed episodes' chunks;
+- where the rollouts' strategies are classified (pave_core/sim/behaviour.py, the choices regime,
+  whose right answer is known): the share of each strategy's chunks labelled positive, and the AUCs
+  of the chunk advantage against "this chunk is direct";
 - ``condition_use``: whether a trained actor reads its condition at all: how much worse it fits
   its own labelled chunks when their label is flipped (a label that changes nothing in the fit
   cannot change an action at test time).
@@ -108,16 +111,24 @@ def advantage_diagnostics(advantages: pl.DataFrame) -> dict[str, dict]:
             "auc_value_s0_cross_fit": _rounded(roc_auc(episodes["v0_cross_fit"].to_numpy(),
                                                        episodes["success"].to_numpy())),
         }
+        classified = chunks.filter(pl.col("behaviour").is_not_null()) if "behaviour" in chunks.columns else chunks.clear()
+        if classified.height:
+            direct = (classified["behaviour"] == "direct").to_numpy()
+            result[task] |= {f"auc_advantage_{name}_direct": _rounded(roc_auc(
+                classified[f"advantage_{name}"].to_numpy(), direct)) for name in ("in_sample", "cross_fit")}
     return result
 
 
-def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str]) -> dict[str, dict]:
+def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str],
+                      behaviours: dict[str, str | None] | None = None) -> dict[str, dict]:
     """Per task, from labels.parquet's critic-sourced rows and each episode's outcome: the labels
     of successful and failed episodes' chunks, and the AUC of "positive" against success over the
-    chunks that were ranked (labelled positive or negative)."""
+    chunks that were ranked (labelled positive or negative); with each episode's classified
+    strategy (``behaviours``), the share of each strategy's ranked chunks labelled positive."""
     result = {}
     rows = labels.filter(pl.col("source") == "critic").with_columns(
         outcome=pl.col("episode_id").replace_strict(outcomes, default=None),
+        behaviour=pl.col("episode_id").replace_strict(behaviours or {}, default=None, return_dtype=pl.String),
         label=pl.col("label").fill_null("untrained"))
     for task in sorted(rows["task"].unique().to_list()):
         of = rows.filter(pl.col("task") == task)
@@ -127,6 +138,12 @@ def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str]) -> dict[st
         ranked = of.filter(pl.col("label").is_in(["positive", "negative"]))
         result[task] = {"labels_by_outcome": counts, "auc_positive_label": _rounded(roc_auc(
             (ranked["label"] == "positive").to_numpy(), (ranked["outcome"] == "success").to_numpy()))}
+        classified = ranked.filter(pl.col("behaviour").is_not_null())
+        if classified.height:
+            shares = classified.group_by("behaviour").agg(chunks=pl.len(), positive=(pl.col("label") == "positive").mean())
+            result[task]["positive_share_by_behaviour"] = {
+                row["behaviour"]: {"chunks": row["chunks"], "positive_share": _rounded(row["positive"])}
+                for row in shares.sort("behaviour").iter_rows(named=True)}
     return result
 
 

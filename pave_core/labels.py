@@ -30,7 +30,7 @@ LABELS_FILE = "labels.parquet"
 DIAGNOSTICS_FILE = "diagnostics.json"  # per-task label diagnostics (pave_core/diagnostics.py)
 ADVANTAGES_SCHEMA = pa.schema([
     ("episode_id", pa.string()), ("task", pa.string()), ("t", pa.int32()), ("length", pa.int32()),
-    ("outcome", pa.string()), ("action_source", pa.string()), ("task_horizon", pa.int32()),
+    ("outcome", pa.string()), ("action_source", pa.string()), ("behaviour", pa.string()), ("task_horizon", pa.int32()),
     ("reward", pa.float64()), ("return", pa.float64()), ("target", pa.float64()), ("value", pa.float64()),
     ("value_next", pa.float64()), ("bootstrap", pa.bool_()), ("nstep_return", pa.float64()),
     ("advantage", pa.float64()), ("eligible", pa.bool_()), ("value_in_sample", pa.float64()),
@@ -87,6 +87,7 @@ def advantage_table(frames: pa.Table, values: dict[str, np.ndarray], task_horizo
         columns["length"] += [length] * length
         columns["outcome"] += [row["outcome"]] * length
         columns["action_source"] += sources[start:stop]
+        columns["behaviour"] += [row.get("behaviour")] * length  # frames of features made before it: None
         columns["task_horizon"] += [horizon] * length
         columns["reward"] += rewards.tolist()
         columns["return"] += returns.tolist()
@@ -118,6 +119,9 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
       episodes and corrections ``null``, of failed episodes untrained (None); demos ``null``.
     - ``oracle`` (the ceiling of any critic): eligible policy chunks of successful episodes
       positive, of failed ones negative; corrections and demonstrations positive.
+    - ``oracle_strategy`` (the known answer of the choices regime): eligible policy chunks of
+      episodes that followed the direct strategy (``behaviour``) positive, of any other negative;
+      demonstrations by their scripted strategy likewise; corrections (the direct expert) positive.
 
     ``demo_label`` overrides the demonstrations' label of the mode (``positive`` or ``null``).
     """
@@ -156,6 +160,10 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
     elif mode == "oracle":
         labels[policy] = np.where(success[policy], POSITIVE, NEGATIVE)
         labels[corrections] = POSITIVE
+    elif mode == "oracle_strategy":
+        direct = np.asarray(advantages["behaviour"].to_pylist()) == "direct"
+        labels[policy] = np.where(direct[policy], POSITIVE, NEGATIVE)
+        labels[corrections] = POSITIVE
     else:
         raise ValueError(f"unknown relabel mode {mode!r}")
     table = pa.table({
@@ -163,11 +171,16 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
         "advantage": advantages["advantage"], "label": pa.array(labels.tolist(), pa.string()),
         "source": pa.array([_LABEL_SOURCE[s] for s in source], pa.string())}, schema=LABELS_SCHEMA)
     if demo_rows is not None and demo_rows.num_rows:
-        demo_label = demo_label or ("null" if mode in ("unlabelled", "success_filtered") else POSITIVE)
+        if demo_label is not None:
+            demo_labels = [demo_label] * demo_rows.num_rows
+        elif mode == "oracle_strategy":
+            demo_labels = [POSITIVE if s == "direct" else NEGATIVE for s in demo_rows["strategy"].to_pylist()]
+        else:
+            demo_labels = ["null" if mode in ("unlabelled", "success_filtered") else POSITIVE] * demo_rows.num_rows
         experts = pa.table({
             "episode_id": demo_rows["episode_id"], "task": demo_rows["task"], "t": demo_rows["t"],
             "advantage": pa.nulls(demo_rows.num_rows, pa.float64()),
-            "label": pa.array([demo_label] * demo_rows.num_rows, pa.string()),
+            "label": pa.array(demo_labels, pa.string()),
             "source": pa.array(["expert"] * demo_rows.num_rows, pa.string())}, schema=LABELS_SCHEMA)
         table = pa.concat_tables([table, experts])
     return table, warnings

@@ -43,7 +43,8 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     for warning in warnings:
         print(f"warning: {warning}")
     outcomes = dict(zip(table["episode_id"].to_pylist(), table["outcome"].to_pylist()))
-    by_label = label_diagnostics(pl.from_arrow(labels), outcomes)
+    behaviours = dict(zip(table["episode_id"].to_pylist(), table["behaviour"].to_pylist()))
+    by_label = label_diagnostics(pl.from_arrow(labels), outcomes, behaviours)
     diagnostics = {"mode": hp.mode, "scoring": advantages.meta.get("scoring"), "warnings": warnings, "tasks": {
         task: {**d, **by_label.get(task, {})}
         for task, d in json.loads(advantages.file(DIAGNOSTICS_FILE).read_text()).items()}}

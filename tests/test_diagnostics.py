@@ -51,6 +51,20 @@ def test_advantage_diagnostics_per_task():
     assert d["Stack"]["outcome_variance"] == 0.0 and d["Stack"]["auc_advantage_cross_fit"] is None
 
 
+def test_strategy_diagnostics_where_the_answer_is_known():
+    behaviour = {"s": "direct", "f": "hasty", "g": "direct"}
+    advantages = _advantages().with_columns(behaviour=pl.col("episode_id").replace_strict(behaviour))
+    lift = advantage_diagnostics(advantages)["Lift"]
+    # direct chunks are s's: as against success above, in-sample 1/4 and cross-fitted 1
+    assert (lift["auc_advantage_in_sample_direct"], lift["auc_advantage_cross_fit_direct"]) == (0.25, 1.0)
+    assert "auc_advantage_in_sample_direct" not in advantage_diagnostics(_advantages())["Lift"]
+    labels = pl.DataFrame({"episode_id": ["s", "s", "f", "f", "f", "demo"], "task": ["Lift"] * 6,
+                           "label": ["positive", "positive", "positive", "negative", None, "positive"],
+                           "source": ["critic"] * 5 + ["expert"]})
+    shares = label_diagnostics(labels, {"s": "success", "f": "failure"}, behaviour)["Lift"]["positive_share_by_behaviour"]
+    assert shares == {"direct": {"chunks": 2, "positive_share": 1.0}, "hasty": {"chunks": 2, "positive_share": 0.5}}
+
+
 def test_label_diagnostics_split_positives_by_outcome():
     labels = pl.DataFrame({
         "episode_id": ["s", "s", "s", "f", "f", "f", "demo"], "task": ["Lift"] * 7,

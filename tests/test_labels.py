@@ -7,13 +7,14 @@ import pytest
 from pave_core.labels import NonFiniteValueError, advantage_table, label_table
 
 
-def _frames(episodes, sources=None):
-    """Frames of (id, task, outcome, segments) episodes; segment 0 is the policy, 1 a correction."""
+def _frames(episodes, behaviours=None):
+    """Frames of (id, task, outcome, segments) episodes; segment 0 is the policy, 1 a correction;
+    ``behaviours``: each episode's classified strategy (default direct)."""
     rows = []
     for episode_id, task, outcome, segments in episodes:
         for t, segment in enumerate(segments):
             rows.append({"episode_id": episode_id, "task": task, "t": t, "length": len(segments),
-                         "outcome": outcome, "segment": segment,
+                         "outcome": outcome, "segment": segment, "behaviour": (behaviours or {}).get(episode_id, "direct"),
                          "action_source": "correction" if segment else "policy"})
     return pa.Table.from_pylist(rows)
 
@@ -99,6 +100,19 @@ def test_control_modes_label_the_same_chunks_differently():
     assert modes["oracle"] == ["positive"] * 3 + [None] + ["negative"] * 2 + [None, "positive"]
     demos_null = [r["label"] for r in label_table(table, 0.3, EXPERTS, mode="oracle", demo_label="null")[0].to_pylist()]
     assert demos_null == modes["oracle"][:-1] + ["null"]
+
+
+def test_oracle_strategy_labels_direct_chunks_positive_whatever_their_outcome():
+    # ok succeeded by a detour, bad failed the direct way: the known answer is the strategy, not the outcome
+    table = advantage_table(_frames(EPISODES[:2], {"ok": "detour", "bad": "direct"}),
+                            _values([-0.2, -0.15, -0.1, -0.05, -0.9, -0.8, -0.7]), M, n_step=2, chunk=2)
+    assert table["behaviour"].to_pylist() == ["detour"] * 4 + ["direct"] * 3
+    demos = pa.table({"episode_id": ["d0", "d1", "d2"], "task": ["Lift"] * 3, "t": pa.array([0, 0, 0], pa.int32()),
+                      "strategy": ["direct", "hasty", "detour"]})
+    labels = [r["label"] for r in label_table(table, 0.3, demos, mode="oracle_strategy")[0].to_pylist()]
+    assert labels == ["negative"] * 3 + [None] + ["positive"] * 2 + [None] + ["positive", "negative", "negative"]
+    demos_null = label_table(table, 0.3, demos, mode="oracle_strategy", demo_label="null")[0]
+    assert demos_null["label"].to_pylist()[-3:] == ["null"] * 3
 
 
 def test_a_task_without_outcome_variance_is_trained_under_null_unless_asked():
