@@ -23,6 +23,7 @@ import numpy as np
 import polars as pl
 
 from pave_core.episodes.splits import episode_start
+from pave_core.labels import LABELS
 from pave_core.stats import paired_difference
 
 CONDITION_USE_FILE = "condition_use.json"  # data/r<R>/: condition_use of the round's actor and the base
@@ -117,12 +118,11 @@ def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str]) -> dict[st
     chunks that were ranked (labelled positive or negative)."""
     result = {}
     rows = labels.filter(pl.col("source") == "critic").with_columns(
-        outcome=pl.col("episode_id").replace_strict(outcomes, default=None),
-        label=pl.col("label").fill_null("untrained"))
+        outcome=pl.col("episode_id").replace_strict(outcomes, default=None))
     for task in sorted(rows["task"].unique().to_list()):
         of = rows.filter(pl.col("task") == task)
         counts = {outcome: {label: int(of.filter((pl.col("outcome") == outcome) & (pl.col("label") == label)).height)
-                            for label in ("positive", "negative", "null", "untrained")}
+                            for label in LABELS}
                   for outcome in ("success", "failure")}
         ranked = of.filter(pl.col("label").is_in(["positive", "negative"]))
         result[task] = {"labels_by_outcome": counts, "auc_positive_label": _rounded(roc_auc(

@@ -10,9 +10,10 @@ segment; censored episodes are never eligible (and are never encoded, so they ha
 ``value``/``advantage`` are the ones critic.scoring picks; ``advantage_in_sample`` and
 ``advantage_cross_fit`` are both kept for the label diagnostics (pave_core/diagnostics.py).
 
-Labels: ``positive``, ``negative`` or ``null`` train the chunk's actions under that condition; a
-missing label (None) trains no action (an ineligible chunk, or one a control filters out), while
-its anchor still trains the predictive losses wherever its pairs are valid.
+Labels: ``positive``, ``negative`` or ``null`` train the chunk's actions under that condition;
+``no_action`` trains no action (an ineligible chunk, or one a control filters out), while its anchor
+still trains the predictive losses wherever its pairs are valid. Every row has one of the four: a
+missing value would print as ``null`` in Polars, like the null condition.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 import pyarrow as pa
 
 from pave_core.targets import valid_chunk_mask
-from pave_core.values import (ALWAYS_POSITIVE_SOURCES, CRITIC_RANKED_SOURCE, NEGATIVE, POSITIVE,
+from pave_core.values import (ALWAYS_POSITIVE_SOURCES, CRITIC_RANKED_SOURCE, NEGATIVE, NO_ACTION, NULL, POSITIVE,
                               NoEligibleChunksError, episode_rewards, label_chunks, normalized_return,
                               nstep_advantages, returns_to_go)
 
@@ -40,6 +41,7 @@ LABELS_SCHEMA = pa.schema([
     ("episode_id", pa.string()), ("task", pa.string()), ("t", pa.int32()), ("advantage", pa.float64()),
     ("label", pa.string()), ("source", pa.string()),
 ])
+LABELS = (POSITIVE, NEGATIVE, NULL, NO_ACTION)
 _LABEL_SOURCE = {"policy": "critic", "correction": "correction", "expert": "expert"}
 
 
@@ -112,10 +114,10 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
     - ``critic`` (the paper): per task, the top ``top_fraction`` of eligible policy chunks by
       advantage positive, the rest negative; corrections and demonstrations positive. A task whose
       pooled episodes all had one outcome has nothing to rank: its policy chunks get ``null`` and a
-      warning, unless ``rank_without_variance``. A task without an eligible chunk: null, warning.
+      warning, unless ``rank_without_variance``. A task without an eligible chunk: no_action, warning.
     - ``unlabelled`` (Table 8's unlabelled multi-round BC): the same chunks, every one ``null``.
     - ``success_filtered`` (BC on demos and successful rollouts): eligible chunks of successful
-      episodes and corrections ``null``, of failed episodes untrained (None); demos ``null``.
+      episodes and corrections ``null``, of failed episodes ``no_action``; demos ``null``.
     - ``oracle`` (the ceiling of any critic): eligible policy chunks of successful episodes
       positive, of failed ones negative; corrections and demonstrations positive.
 
@@ -127,7 +129,7 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
     source = np.asarray(advantages["action_source"].to_pylist())
     success = np.asarray(advantages["outcome"].to_pylist()) == "success"
     episode = np.asarray(advantages["episode_id"].to_pylist())
-    labels = np.full(len(tasks), None, dtype=object)
+    labels = np.full(len(tasks), NO_ACTION, dtype=object)
     warnings = []
     policy = eligible & (source == CRITIC_RANKED_SOURCE)
     corrections = np.isin(source, ALWAYS_POSITIVE_SOURCES)
@@ -141,18 +143,18 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
                                 f"{'succeeded' if outcomes == {True} else 'failed'}, so its chunks have nothing "
                                 "to rank (critic targets depend on t alone): trained under null "
                                 "(relabel.label_without_outcome_variance=true ranks them anyway)")
-                labels[rows & policy] = "null"
+                labels[rows & policy] = NULL
                 labels[rows & corrections] = POSITIVE
                 continue
             try:
                 labels[rows] = label_chunks(tasks[rows], advantage[rows], eligible[rows], source[rows], top_fraction)
             except NoEligibleChunksError as err:
-                warnings.append(f"{err}: its {int(rows.sum())} pooled steps are left unlabelled (null)")
+                warnings.append(f"{err}: its {int(rows.sum())} pooled steps train no action ({NO_ACTION})")
                 labels[rows & corrections] = POSITIVE
     elif mode == "unlabelled":
-        labels[policy | corrections] = "null"
+        labels[policy | corrections] = NULL
     elif mode == "success_filtered":
-        labels[(policy & success) | corrections] = "null"
+        labels[(policy & success) | corrections] = NULL
     elif mode == "oracle":
         labels[policy] = np.where(success[policy], POSITIVE, NEGATIVE)
         labels[corrections] = POSITIVE
@@ -163,7 +165,7 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
         "advantage": advantages["advantage"], "label": pa.array(labels.tolist(), pa.string()),
         "source": pa.array([_LABEL_SOURCE[s] for s in source], pa.string())}, schema=LABELS_SCHEMA)
     if demo_rows is not None and demo_rows.num_rows:
-        demo_label = demo_label or ("null" if mode in ("unlabelled", "success_filtered") else POSITIVE)
+        demo_label = demo_label or (NULL if mode in ("unlabelled", "success_filtered") else POSITIVE)
         experts = pa.table({
             "episode_id": demo_rows["episode_id"], "task": demo_rows["task"], "t": demo_rows["t"],
             "advantage": pa.nulls(demo_rows.num_rows, pa.float64()),
@@ -171,3 +173,14 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
             "source": pa.array(["expert"] * demo_rows.num_rows, pa.string())}, schema=LABELS_SCHEMA)
         table = pa.concat_tables([table, experts])
     return table, warnings
+
+
+def anchor_labels(labels: pa.Table) -> dict[tuple[str, int], str]:
+    """(episode_id, t) -> label of a labels.parquet table. A value outside LABELS is refused, naming
+    its anchor: a missing one too (labels written before no_action was a label have them)."""
+    label_of = dict(zip(zip(labels["episode_id"].to_pylist(), labels["t"].to_pylist()), labels["label"].to_pylist()))
+    unknown = next(((anchor, label) for anchor, label in label_of.items() if label not in LABELS), None)
+    if unknown is not None:
+        (episode, t), label = unknown
+        raise ValueError(f"episode {episode} t={t}: label {label!r} is none of {', '.join(LABELS)}")
+    return label_of

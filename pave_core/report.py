@@ -100,20 +100,19 @@ def label_table(rounds: list[RoundResults]) -> str:
     for r in rounds:
         if r.labels is None:
             continue
-        labels = r.labels.with_columns(pl.col("label").fill_null("untrained"))  # None: no action training
-        counts = labels.group_by(["task", "source", "label"]).len().sort(["task", "source", "label"])
+        counts = r.labels.group_by(["task", "source", "label"]).len().sort(["task", "source", "label"])
         for task in counts["task"].unique().sort().to_list():
             of = counts.filter(pl.col("task") == task)
             get = lambda source, label: int(of.filter((pl.col("source") == source)  # noqa: E731
                                                       & (pl.col("label") == label))["len"].sum())
-            critic = labels.filter((pl.col("task") == task) & (pl.col("source") == "critic"))
+            critic = r.labels.filter((pl.col("task") == task) & (pl.col("source") == "critic"))
             scored = critic.filter(pl.col("label").is_in(["positive", "negative"]))
             mean_adv = scored["advantage"].mean()
             rows.append([str(r.round), task, str(get("critic", "positive")), str(get("critic", "negative")),
-                         str(get("critic", "null")), str(get("critic", "untrained")),
+                         str(get("critic", "null")), str(get("critic", "no_action")),
                          str(get("correction", "positive")), str(get("expert", "positive") + get("expert", "null")),
                          "—" if mean_adv is None else f"{mean_adv:.4f}", _short(r.hashes["labels"])])
-    return _table(["round", "task", "rollout +", "rollout −", "rollout null", "rollout untrained",
+    return _table(["round", "task", "rollout +", "rollout −", "rollout null", "rollout no_action",
                    "correction +", "expert", "mean advantage (ranked)", "labels artifact"], rows)
 
 

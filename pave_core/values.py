@@ -16,7 +16,10 @@ import torch
 
 CRITIC_RANKED_SOURCE = "policy"
 ALWAYS_POSITIVE_SOURCES = ("expert", "correction")
-POSITIVE, NEGATIVE = "positive", "negative"
+POSITIVE, NEGATIVE, NULL = "positive", "negative", "null"  # the conditions c_t a chunk's actions train under
+# the label of a chunk whose actions train under no condition: a string, not a missing value, because
+# Polars prints a missing value as `null` too, the very word of the null condition
+NO_ACTION = "no_action"
 
 
 class NoEligibleChunksError(ValueError):
@@ -126,14 +129,14 @@ def label_chunks(
     source: np.ndarray,
     top_fraction: float = 0.3,
 ) -> np.ndarray:
-    """Advantage text labels c_t (section 3.2): 'positive', 'negative' or None (null).
+    """Advantage text labels c_t (section 3.2): 'positive', 'negative' or NO_ACTION.
 
     Rows with source 'expert' or 'correction' are 'positive' whatever their advantage or
     eligibility, and take no part in the ranking. Within each task the n eligible 'policy' rows
     are ranked by advantage, highest first; exactly ceil(top_fraction * n) of them are 'positive'
     (computed exactly, so 0.3 * 10 gives 3) and the rest 'negative'. Ties are broken by row
     order, earlier first, so the labels do not depend on the sort algorithm. Ineligible policy
-    rows get None. A task with no eligible policy row raises NoEligibleChunksError.
+    rows get NO_ACTION. A task with no eligible policy row raises NoEligibleChunksError.
     """
     task = np.asarray(task)
     advantage = np.asarray(advantage, dtype=float)
@@ -143,7 +146,7 @@ def label_chunks(
     if unknown:
         raise ValueError(f"unknown action source(s) {sorted(unknown)}")
 
-    labels = np.full(len(task), None, dtype=object)
+    labels = np.full(len(task), NO_ACTION, dtype=object)
     labels[np.isin(source, ALWAYS_POSITIVE_SOURCES)] = POSITIVE
     ranked = eligible & (source == CRITIC_RANKED_SOURCE)
     for task_name in np.unique(task):

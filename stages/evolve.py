@@ -1,7 +1,7 @@
 """actor (round r >= 1): re-initialised from the base actor every round and trained on the
 demonstrations plus the labelled pool D_<=r, sampled demo_share : 1 - demo_share (paper 3:1,
 eq. 19), each labelled condition dropped to null with probability label_dropout (data/r<r>/actor).
-A pooled anchor without a label (its chunk ineligible, or filtered out by a control) still trains
+A pooled anchor labelled no_action (its chunk ineligible, or filtered out by a control) still trains
 the predictive losses on its valid pairs; only its actions are masked.
 
 Then data/r<r>/condition_use.json: does the new actor read its condition? On every labelled chunk
@@ -22,7 +22,7 @@ from pave_core.artifacts import Artifact, open_artifact, write_bytes_atomic
 from pave_core.diagnostics import CONDITION_USE_FILE, at_most_per_group, condition_use
 from pave_core.distributed import current_world
 from pave_core.features import load_features
-from pave_core.labels import LABELS_FILE
+from pave_core.labels import LABELS_FILE, NO_ACTION, anchor_labels
 from pave_core.episodes.splits import episode_start
 from pave_core.models.actor import CONFIG_FILE, load_actor
 from pave_core.models.config import ActorConfig
@@ -52,15 +52,20 @@ def round_inputs(round: int, data_root: Path) -> tuple[Artifact, Artifact, Artif
 def training_parts(demos: Artifact, labels_artifact: Artifact, pool: Artifact, demo_share: float) -> list[TrainingPart]:
     """The demonstrations and every pooled features artifact, each anchor under its label."""
     require_made_from(labels_artifact, pool)
-    labels = pq.read_table(labels_artifact.file(LABELS_FILE))
-    label_of = {(e, t): c for e, t, c in zip(labels["episode_id"].to_pylist(), labels["t"].to_pylist(),
-                                             labels["label"].to_pylist())}
+    labels_file = labels_artifact.file(LABELS_FILE)
+    try:
+        label_of = anchor_labels(pq.read_table(labels_file))
+    except ValueError as err:
+        raise StageError(f"{labels_file}: {err}; rerun relabel") from None
 
-    def demo_condition(frame: dict) -> str | None:
-        return label_of.get((frame["episode_id"], frame["t"]))
+    def condition(label: str | None) -> str | None:
+        return PREDICTIVE_ONLY if label == NO_ACTION else label
+
+    def demo_condition(frame: dict) -> str | None:  # a demonstration without a label is not trained on
+        return condition(label_of.get((frame["episode_id"], frame["t"])))
 
     def pool_condition(frame: dict) -> str:
-        return label_of.get((frame["episode_id"], frame["t"])) or PREDICTIVE_ONLY
+        return condition(label_of.get((frame["episode_id"], frame["t"]), NO_ACTION))
 
     parts = [TrainingPart(load_features(demos), demo_condition, demo_share, group="demo")]
     return parts + [TrainingPart(load_features(m), pool_condition, 1 - demo_share, group="pool")

@@ -54,11 +54,11 @@ def test_advantage_diagnostics_per_task():
 def test_label_diagnostics_split_positives_by_outcome():
     labels = pl.DataFrame({
         "episode_id": ["s", "s", "s", "f", "f", "f", "demo"], "task": ["Lift"] * 7,
-        "label": ["positive", "negative", None, "positive", "negative", None, "positive"],
+        "label": ["positive", "negative", "no_action", "positive", "negative", "no_action", "positive"],
         "source": ["critic"] * 6 + ["expert"]})
     d = label_diagnostics(labels, {"s": "success", "f": "failure"})["Lift"]
-    assert d["labels_by_outcome"] == {"success": {"positive": 1, "negative": 1, "null": 0, "untrained": 1},
-                                      "failure": {"positive": 1, "negative": 1, "null": 0, "untrained": 1}}
+    assert d["labels_by_outcome"] == {"success": {"positive": 1, "negative": 1, "null": 0, "no_action": 1},
+                                      "failure": {"positive": 1, "negative": 1, "null": 0, "no_action": 1}}
     assert d["auc_positive_label"] == 0.5  # one positive of each outcome: the labels say nothing
 
 

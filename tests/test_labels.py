@@ -1,9 +1,11 @@
 """advantages.parquet and labels.parquet on hand-computed episodes (N = H = 2 to keep them small)."""
 
 import numpy as np
+import polars as pl
 import pyarrow as pa
 import pytest
 
+from pave_core.episodes.manifest import write_parquet
 from pave_core.labels import NonFiniteValueError, advantage_table, label_table
 
 
@@ -78,14 +80,14 @@ def test_labels_top_fraction_per_task_experts_and_warning():
     # eligible Lift chunks: ok t=0,1,2 (A = 0, 0, 0.05) and bad t=0,1 (A = 0.1, 0.25): ceil(0.3 * 5) = 2
     positive = [(r["episode_id"], r["t"]) for r in rows if r["label"] == "positive" and r["source"] == "critic"]
     assert sorted(positive) == [("bad", 0), ("bad", 1)]
-    assert [r["label"] for r in rows if r["episode_id"] == "ok"] == ["negative", "negative", "negative", None]
+    assert [r["label"] for r in rows if r["episode_id"] == "ok"] == ["negative", "negative", "negative", "no_action"]
     assert rows[-1] == {"episode_id": "demo", "task": "Lift", "t": 0, "advantage": None, "label": "positive",
                         "source": "expert"}
     assert warnings == []
     only_short = advantage_table(_frames(EPISODES[2:3] + [("f", "Lift", "failure", [0])]), _values([-0.1, -0.5]), M,
                                  n_step=2, chunk=2)
     labels, warnings = label_table(only_short, 0.3)
-    assert labels["label"].to_pylist() == [None, None] and "Lift" in warnings[0]
+    assert labels["label"].to_pylist() == ["no_action", "no_action"] and "Lift" in warnings[0]
 
 
 def test_control_modes_label_the_same_chunks_differently():
@@ -94,9 +96,10 @@ def test_control_modes_label_the_same_chunks_differently():
     modes = {mode: [r["label"] for r in label_table(table, 0.3, EXPERTS, mode=mode)[0].to_pylist()]
              for mode in ("unlabelled", "success_filtered", "oracle")}
     # rows: ok t=0..3 (success; t=3 ineligible), bad t=0..2 (failure; t=2 ineligible), then the demo
-    assert modes["unlabelled"] == [None if label is None else "null" for label in critic]
-    assert modes["success_filtered"] == ["null", "null", "null", None, None, None, None, "null"]
-    assert modes["oracle"] == ["positive"] * 3 + [None] + ["negative"] * 2 + [None, "positive"]
+    assert modes["unlabelled"] == [label if label == "no_action" else "null" for label in critic]
+    assert modes["success_filtered"] == ["null", "null", "null", "no_action", "no_action", "no_action", "no_action",
+                                         "null"]
+    assert modes["oracle"] == ["positive"] * 3 + ["no_action"] + ["negative"] * 2 + ["no_action", "positive"]
     demos_null = [r["label"] for r in label_table(table, 0.3, EXPERTS, mode="oracle", demo_label="null")[0].to_pylist()]
     assert demos_null == modes["oracle"][:-1] + ["null"]
 
@@ -106,12 +109,23 @@ def test_a_task_without_outcome_variance_is_trained_under_null_unless_asked():
     table = advantage_table(_frames(both_fail), _values(np.linspace(-0.9, -0.5, 8)), M, n_step=2, chunk=2)
     labels, warnings = label_table(table, 0.3)
     # a: t=0,1 eligible, t=2 too short; b: policy t=0,1 eligible, t=2 crosses the break, t=3-4 corrections
-    assert labels["label"].to_pylist() == ["null", "null", None, "null", "null", None, "positive", "positive"]
+    assert labels["label"].to_pylist() == ["null", "null", "no_action", "null", "null", "no_action", "positive",
+                                           "positive"]
     assert len(warnings) == 1 and "every one of its 2 pooled episodes failed" in warnings[0]
     ranked, warnings = label_table(table, 0.3, rank_without_variance=True)
-    assert set(ranked["label"].to_pylist()[:4]) - {None} == {"positive", "negative"} and warnings == []
+    assert set(ranked["label"].to_pylist()[:4]) - {"no_action"} == {"positive", "negative"} and warnings == []
 
 
 def test_non_finite_critic_values_are_refused():
     with pytest.raises(NonFiniteValueError, match="episode bad"):
         advantage_table(_frames(EPISODES[:2]), _values([0, 0, 0, 0, np.nan, 0, 0]), M, n_step=2, chunk=2)
+
+
+def test_a_polars_read_of_the_labels_tells_null_from_no_action(tmp_path):
+    # success_filtered gives both kinds in one task: chunks trained under null, and chunks that train no action
+    labels, _ = label_table(_lift_table(), 0.3, EXPERTS, mode="success_filtered")
+    write_parquet(labels, tmp_path / "labels.parquet")
+    counts = pl.read_parquet(tmp_path / "labels.parquet").group_by("task", "label").len().sort("label")
+    printed = str(counts.select("task", "label")).split("╞")[1].splitlines()[1:-1]  # the rows under the header
+    assert len(printed) == len(set(printed)) == 2, "\n".join(printed)
+    assert counts.select("label", "len").rows() == [("no_action", 4), ("null", 4)]

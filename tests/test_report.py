@@ -32,9 +32,9 @@ def test_success_table_rows_carry_rates_wilson_intervals_and_the_eval_hash_then_
     assert lines[4] == "| blind control | 25.0 [5, 70] | 0.0 [0, 7] | 12.5 | 54 | `eeeeeeeeeeee` |"
 
 
-def test_label_table_counts_labels_per_source_and_the_untrained_chunks():
+def test_label_table_counts_labels_per_source_and_the_chunks_that_train_no_action():
     labels = pl.DataFrame({"task": ["Lift"] * 8, "source": ["critic"] * 5 + ["correction"] + ["expert"] * 2,
-                           "label": ["positive", "negative", "negative", None, "null", "positive", "positive",
+                           "label": ["positive", "negative", "negative", "no_action", "null", "positive", "positive",
                                      "positive"],
                            "advantage": [0.3, -0.1, -0.5, None, 0.0, 0.2, None, None]})
     row = label_table([_round(1, 0.5, 0.5, labels)]).splitlines()[2]
@@ -45,8 +45,8 @@ DIAGNOSTICS = {"tasks": {"Lift": {
     "successes": 3, "episodes": 4, "outcome_variance": 0.1875, "starts": 2, "starts_with_both_outcomes": 1,
     "auc_advantage_in_sample": 0.5, "auc_advantage_cross_fit": 0.875, "auc_advantage_cross_fit_within_start": 0.25,
     "auc_value_s0_cross_fit": 1.0, "auc_positive_label": 0.75,
-    "labels_by_outcome": {"success": {"positive": 3, "negative": 1, "null": 0, "untrained": 2},
-                          "failure": {"positive": 0, "negative": 2, "null": 0, "untrained": 0}}}}}
+    "labels_by_outcome": {"success": {"positive": 3, "negative": 1, "null": 0, "no_action": 2},
+                          "failure": {"positive": 0, "negative": 2, "null": 0, "no_action": 0}}}}}
 CONDITIONS = {"episodes_per_task": 2, "conditions": {c: {"mean_success_rate": r} for c, r in
                                                      (("positive", 0.75), ("null", 0.5), ("negative", 0.25))},
               "positive_minus_null": {"points": 25.0, "se_points": 16.37}, "positive_minus_negative":

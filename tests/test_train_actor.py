@@ -12,15 +12,19 @@ from safetensors import safe_open
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
 from pave_core.config import ActorParams, EvolveActorParams, Params, config_hash
+from pave_core.episodes.manifest import write_parquet
 from pave_core.features import ENCODER_FILE, load_features
+from pave_core.labels import LABELS_FILE, LABELS_SCHEMA
 from pave_core.models.actor import WEIGHTS_FILE, load_actor
 from pave_core.models.config import ActorConfig
 from pave_core.models.tokenizer import load_tokenizer, tokenize_prompts
 from pave_core.policy import load_policy
+from pave_core.pool import write_pool
 import pave_core.train.actor
 from pave_core.train.actor import (PREDICTIVE_ONLY, TrainingPart, _chunks, _current_tokens, _gather_targets,
                                    build_training_set, condition_losses, curriculum_weights, make_batch, train_actor)
 import stages.actor
+import stages.evolve
 from tests.fakes import FakeEnvSpec
 from tests.test_features import encoded  # noqa: F401  (fixture)
 
@@ -198,6 +202,37 @@ def test_curriculum_phase_draws_only_its_tasks_then_every_task(trained, monkeypa
                 lr=1e-3, weight_decay=0.0, warmup_steps=1, label_dropout=0.3, seed=0, log_every=1,
                 curriculum_tasks=["Short"], curriculum_steps=3)
     assert drawn[:3] == [{"Short"}] * 3 and all(batch == {"Short", "Long"} for batch in drawn[3:])
+
+
+def _labels_artifact(path, pool, labels: list[str | None], frames: pa.Table):
+    with ArtifactWriter(path, kind="labels", stage="relabel", round=1, config_hash="c", inputs=[pool]) as tmp:
+        table = pa.table({"episode_id": frames["episode_id"], "task": frames["task"], "t": frames["t"],
+                          "advantage": pa.nulls(len(labels), pa.float64()), "label": pa.array(labels, pa.string()),
+                          "source": ["critic"] * len(labels)}, schema=LABELS_SCHEMA)
+        write_parquet(table, tmp / LABELS_FILE)
+    return open_artifact(path)
+
+
+def test_a_rounds_pooled_anchors_labelled_no_action_train_the_predictive_losses_only(trained, tmp_path):
+    demos = open_artifact(trained[0].parent / "features")
+    with ArtifactWriter(tmp_path / "pool", kind="pool", stage="pool", round=1, config_hash="c") as tmp:
+        write_pool(tmp, [], demos)  # the demos' features stand in for a round's rollouts
+    pool = open_artifact(tmp_path / "pool")
+    frames = load_features(demos).frames
+    n = frames.num_rows
+    labels = _labels_artifact(tmp_path / "labels", pool, ["positive", "no_action"] * (n // 2) + ["null"] * (n % 2),
+                              frames)
+    data = build_training_set(stages.evolve.training_parts(demos, labels, pool, demo_share=0.75), (0.5, 1.0), 20)
+    demo_rows, pool_rows = np.flatnonzero(data.groups == "demo"), np.flatnonzero(data.groups == "pool")
+    assert len(demo_rows) == len(pool_rows) == n
+    no_action = pool_rows[1::2][:n // 2]
+    assert [data.conditions[i] for i in no_action] == ["null"] * (n // 2)  # null: a prompt, never an action loss
+    assert not data.chunk_mask[no_action].any() and data.chunk_mask[pool_rows[0::2]].any()
+    assert (data.mh_rows[no_action] >= 0).any()  # their pairs still train L_MH
+    assert torch.equal(data.chunk_mask[demo_rows[1::2]], torch.zeros_like(data.chunk_mask[demo_rows[1::2]]))
+    missing = _labels_artifact(tmp_path / "old", pool, ["positive"] * (n - 1) + [None], frames)
+    with pytest.raises(stages.evolve.StageError, match=r"old/labels.parquet: episode .* t=\d+: label None is none of"):
+        stages.evolve.training_parts(demos, missing, pool, demo_share=0.75)
 
 
 def test_the_base_actor_stage_names_a_curriculum_task_without_demonstrations(trained, tmp_path):

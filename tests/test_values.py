@@ -158,7 +158,7 @@ def test_label_chunks_top_30_percent_per_task_with_ties_and_experts():
         ("B", "policy", True, 0.3, "positive"),
         ("A", "policy", True, 0.2, "negative"),
         ("A", "policy", True, 0.7, "negative"),  # third 0.7: tie at the threshold, later row loses
-        ("A", "policy", False, 5.0, None),  # ineligible: not ranked, null
+        ("A", "policy", False, 5.0, "no_action"),  # ineligible: not ranked, trains no action
         ("A", "policy", True, 0.0, "negative"),
         ("A", "expert", False, np.nan, "positive"),  # experts are positive, never ranked
         ("A", "policy", True, -0.1, "negative"),
