@@ -27,10 +27,11 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     dest = artifact_dir("advantages", round, data_root)
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
     critic = open_artifact(artifact_dir("critic", round, data_root), kind="critic")
-    if existing_output(dest, chash, [pool, critic]) is not None:
+    members = pool_members(pool)
+    if existing_output(dest, chash, [pool, critic], reads=members) is not None:
         return dest
     require_made_from(critic, pool)
-    frames = pool_frames(pool_members(pool))
+    frames = pool_frames(members)
     values = pq.read_table(critic.file(VALUES_FILE))
     if values["episode_id"].to_pylist() != frames["episode_id"].to_pylist() or \
             values["t"].to_pylist() != frames["t"].to_pylist():

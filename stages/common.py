@@ -72,10 +72,15 @@ def stage_params(params_file: Path, reads: Sequence[str]) -> tuple[Params, str]:
     return params, config_hash(params, reads)
 
 
-def existing_output(dest: Path, config_hash_: str, inputs: Sequence[Artifact] | None = None) -> Artifact | None:
+def existing_output(dest: Path, config_hash_: str, inputs: Sequence[Artifact] | None = None,
+                    reads: Sequence[Artifact] = ()) -> Artifact | None:
     """A finished output made with the same params (and, when given, from the same input artifacts)
     is up to date; any other one is refused, because artifacts are never overwritten (``dvc repro``
-    deletes a stage's outputs itself)."""
+    deletes a stage's outputs itself).
+
+    Before "up to date", every file of the inputs and of ``reads`` (what the stage reads through an
+    input: a pool's members) is re-hashed, as the stage would when it ran: a byte changed under an
+    unchanged ARTIFACT.json leaves the recorded hashes equal, and only the files tell."""
     if not dest.exists():
         return None
     artifact = open_artifact(dest)
@@ -84,6 +89,8 @@ def existing_output(dest: Path, config_hash_: str, inputs: Sequence[Artifact] | 
                          "remove it or run `dvc repro`")
     if inputs is not None and [r["hash"] for r in artifact.meta["inputs"]] != [a.hash for a in inputs]:
         raise StageError(f"{dest}: exists from other inputs than the current ones; remove it or run `dvc repro`")
+    for read in [*(inputs or ()), *reads]:
+        read.verify()
     artifact.verify()
     typer.echo(f"{dest}: up to date (artifact {artifact.hash[:12]})", err=True)
     return artifact

@@ -33,12 +33,13 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     dest = artifact_dir("critic", round, data_root)
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
     base = open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
-    if existing_output(dest, chash, [pool, base]) is not None or \
+    members = pool_members(pool)
+    if existing_output(dest, chash, [pool, base], reads=members) is not None or \
             run_in_ranks(params.critic.processes, "critic.processes", dest, "stages.critic", round, params_file,
                          data_root):
         return dest
     base.verify()
-    frames, current = pool_anchors(pool_members(pool))
+    frames, current = pool_anchors(members)
     if frames.num_rows == 0:
         raise StageError(f"{pool.path}: no pooled anchor to train a critic on (every rollout censored?)")
     torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions

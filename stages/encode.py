@@ -22,12 +22,8 @@ READS = ("model", "targets", "encode", "runtime")
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("features", round, data_root)
-    if existing_output(dest, chash) is not None:
-        return dest
-    torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
     collection = open_artifact(artifact_dir("rollouts", round, data_root), kind="collection")
     rows = list(read_manifest(collection, "demo" if round == 0 else "evolution").iter_rows(named=True))
-    inputs = [collection]
     if round == 0:
         base = open_artifact(artifact_dir("weights", 0, data_root), kind="weights")
         if base.config_hash != config_hash(params, ("model",)):  # what the weights stage hashes
@@ -36,9 +32,12 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         base = open_artifact(artifact_dir("features", 0, data_root), kind="features")
         if base.config_hash != chash:
             raise StageError(f"{base.path}: encoded with other model/targets params; rerun the pipeline")
+    inputs = [collection, base]
+    if existing_output(dest, chash, inputs) is not None:
+        return dest
+    torch.set_num_threads(1)  # same bytes on every machine: no thread-count-dependent reductions
     encoder_cfg = encoder_config(base.meta["encoder"])
     encoder = load_encoder(encoder_cfg, base.file(ENCODER_FILE))
-    inputs.append(base)
     runtime = stage_runtime(params)
     with ArtifactWriter(dest, kind="features", stage="encode", round=round, config_hash=chash,
                         inputs=inputs, policy_version=collection.meta["policy_version"],

@@ -104,7 +104,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     params, chash = stage_params(params_file, READS)
     dest = artifact_dir("actor", round, data_root)
     demos, base, labels_artifact, pool = round_inputs(round, data_root)
-    if existing_output(dest, chash, [demos, base, labels_artifact, pool]) is None and \
+    if existing_output(dest, chash, [demos, base, labels_artifact, pool], reads=pool_members(pool)) is None and \
             not run_in_ranks(params.actor.processes, "actor.processes", dest, "stages.evolve", round, params_file,
                              data_root):
         base.verify()  # its weights are loaded by path as the starting point

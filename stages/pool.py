@@ -15,14 +15,14 @@ READS = ()
 def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     _, chash = stage_params(params_file, READS)  # reads no section, but params.yaml must be valid
     dest = artifact_dir("pool", round, data_root)
-    if existing_output(dest, chash) is not None:
-        return dest
     inputs, previous, new = [], [], None
     if round > 0:
         prior = open_artifact(artifact_dir("pool", round - 1, data_root), kind="pool")
         previous = pool_members(prior)
         new = open_artifact(artifact_dir("features", round, data_root), kind="features")
         inputs = [prior, new]
+    if existing_output(dest, chash, inputs) is not None:
+        return dest
     with ArtifactWriter(dest, kind="pool", stage="pool", round=round, config_hash=chash, inputs=inputs) as tmp:
         write_pool(tmp, previous, new)
     return dest

@@ -2,12 +2,21 @@
 
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 import yaml
 from typer.testing import CliRunner
 
+from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.config import config_hash, load_params
 from pave_core.episodes.manifest import MANIFEST_FILE
+from pave_core.pool import write_pool
+import stages.advantages
+import stages.encode
+import stages.evolve
+import stages.pool
+import stages.relabel
 from stages.cli import app
 from tests.test_collect import _collect
 
@@ -57,6 +66,67 @@ def test_existing_output_from_other_params_is_refused(workspace):
     code, output = _run("collect")
     assert code == 2 and "data/demo: exists from other params" in _error_line(output)
     assert _snapshot(workspace / "data") == before
+
+
+def _artifact(path, kind, inputs=(), config_hash="c", round=1, files=None):
+    with ArtifactWriter(path, kind=kind, stage=kind, round=round, config_hash=config_hash, inputs=inputs) as tmp:
+        for name, data in (files or {f"{kind}.bin": bytes(range(256)) * 4}).items():
+            (tmp / name).write_bytes(data)
+    return open_artifact(path)
+
+
+@pytest.fixture
+def finished_round(workspace):
+    """Round 1 as its stages leave it, up to the actor (stand-in bytes: an up-to-date check parses none)."""
+    params = load_params(workspace / "params.yaml")
+    chash = lambda module: config_hash(params, module.READS)  # noqa: E731
+    weights = _artifact(Path("data/r0/weights"), "weights", round=0, config_hash=config_hash(params, ("model",)))
+    demos = _artifact(Path("data/r0/features"), "features", [open_artifact("data/demo"), weights],
+                      chash(stages.encode), round=0)
+    base = _artifact(Path("data/r0/actor"), "actor", round=0)
+    rollouts = _artifact(Path("data/r1/features"), "features")
+    pools = []
+    for round, new in ((0, None), (1, rollouts)):
+        with ArtifactWriter(Path(f"data/r{round}/pool"), kind="pool", stage="pool", round=round,
+                            config_hash=chash(stages.pool), inputs=pools + [new] if new else []) as tmp:
+            write_pool(tmp, [], new)
+        pools.append(open_artifact(f"data/r{round}/pool"))
+    pool = pools[-1]
+    critic = _artifact(Path("data/r1/critic"), "critic", [pool, base])
+    advantages = _artifact(Path("data/r1/advantages"), "advantages", [pool, critic], chash(stages.advantages))
+    labels = _artifact(Path("data/r1/labels"), "labels", [pool, advantages, demos], chash(stages.relabel),
+                       files={"labels.parquet": bytes(range(256)) * 4, "diagnostics.json": b"{}\n"})
+    actor = _artifact(Path("data/r1/actor"), "actor", [demos, base, labels, pool], chash(stages.evolve))
+    (workspace / "data/r1/condition_use.json").write_text(json.dumps({"actor": {"artifact": actor.hash}}))
+    return workspace
+
+
+@pytest.mark.parametrize("stage, round, output, tampered", [
+    ("actor", 1, "data/r1/actor", "data/r1/labels/labels.parquet"),  # issue 49's case
+    ("advantages", 1, "data/r1/advantages", "data/r1/features/features.bin"),  # a pool member, read through the pool
+    ("relabel", 1, "data/r1/labels", "data/r0/features/features.bin"),
+    ("pool", 1, "data/r1/pool", "data/r1/features/features.bin"),
+    ("encode", 0, "data/r0/features", "data/demo/episodes/r0-Lift-0000001.mcap"),
+])
+def test_a_finished_stage_with_a_tampered_input_is_refused_not_up_to_date(finished_round, stage, round, output,
+                                                                            tampered):
+    code, printed = _run(stage, "--round", str(round))
+    assert code == 0 and f"{output}: up to date" in printed, printed
+    path = finished_round / tampered
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 1
+    path.write_bytes(data)
+    before = _snapshot(finished_round / "data")
+    code, printed = _run(stage, "--round", str(round))
+    assert code == 2 and f"{tampered}: sha256 mismatch" in _error_line(printed)
+    assert _snapshot(finished_round / "data") == before
+
+
+def test_a_finished_pool_of_other_rollout_features_is_refused(finished_round):
+    shutil.rmtree("data/r1/features")
+    _artifact(Path("data/r1/features"), "features", files={"features.bin": b"encoded again"})
+    code, printed = _run("pool", "--round", "1")
+    assert code == 2 and "data/r1/pool: exists from other inputs" in _error_line(printed)
 
 
 def test_round_stages_without_their_inputs_are_refused(workspace):
