@@ -6,7 +6,8 @@ workers gives byte-identical artifacts. Finished episodes land in a staging dire
 destination (outside any DVC output, which DVC deletes before a rerun); a rerun after a kill
 re-reads them, keeps those that are complete and made with the same config hash, and collects the
 rest. Only when every job is done is the artifact assembled (hard links, no copy) and renamed
-into place.
+into place; then the staging directory goes, and ``.staging`` with it once empty. A collection of
+the same destination from other params or another actor removes a dead run's staging as it starts.
 
 Backends: local worker processes (``backend`` None), or Ray tasks, one per episode
 (pave_core/ray_backend.py), whose workers send each finished episode back as bytes, so they need
@@ -18,10 +19,11 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import re
 import shutil
 import tempfile
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator, Protocol, Sequence
@@ -343,11 +345,24 @@ def _lost_episode(job: EpisodeJob, spec: ControllerSpec, settings: CollectSettin
     return meta
 
 
+_STAGING_KEY = 16  # hex digits of the key that names a staging directory
+
+
 def staging_dir(dest: Path, config_hash: str, inputs: Sequence[Artifact] = ()) -> Path:
     """Where a collection's finished episodes wait: keyed by its params and its input artifacts
     (the actor rolled out), so a rerun after the actor changed never reuses the old actor's episodes."""
     key = sha256_json([config_hash] + [a.hash for a in inputs])
-    return dest.parent / ".staging" / f"{dest.name}-{key[:16]}"
+    return dest.parent / ".staging" / f"{dest.name}-{key[:_STAGING_KEY]}"
+
+
+def _dead_stagings(dest: Path, staging: Path) -> list[Path]:
+    """Staging directories of ``dest`` under another key than ``staging``'s: a killed run's, made
+    from other params or another actor, whose episodes no later run can reuse. Another
+    destination's (``eval-dev`` beside ``eval``) never matches."""
+    if not staging.parent.is_dir():
+        return []
+    name = re.compile(rf"{re.escape(dest.name)}-[0-9a-f]{{{_STAGING_KEY}}}")
+    return [path for path in staging.parent.iterdir() if path != staging and name.fullmatch(path.name)]
 
 
 def _finished_episode(path: Path, job: EpisodeJob, config_hash: str, policy_version: str) -> EpisodeMeta | None:
@@ -449,6 +464,8 @@ def collect_to_artifact(
     """Collect ``jobs`` (resuming from staging) and publish ``dest`` = episodes/ + manifest.parquet;
     ``extra``: more ARTIFACT.json fields (the runtime a policy acted on)."""
     staging = staging_dir(dest, settings.config_hash, inputs)
+    for dead in _dead_stagings(dest, staging):
+        shutil.rmtree(dead)
     metas = collect(jobs, spec, settings, staging, workers, on_episode, desc, backend)
     rows = []
     with ArtifactWriter(dest, kind="collection", stage=stage, round=round,
@@ -461,4 +478,6 @@ def collect_to_artifact(
             rows.append(manifest_row(meta, name, sha256_file(tmp / name)))
         write_manifest(rows, tmp / MANIFEST_FILE)
     shutil.rmtree(staging)
+    with suppress(OSError):  # still holds another destination's staging, or that one's run removed it
+        staging.parent.rmdir()
     return dest

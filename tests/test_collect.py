@@ -138,6 +138,23 @@ def test_staging_is_keyed_by_the_input_artifacts(tmp_path):
     assert staging_dir(dest, "c" * 64, [a]) != staging_dir(dest, "c" * 64, [b]) != staging_dir(dest, "c" * 64)
 
 
+def test_a_finished_collection_leaves_no_staging_behind(tmp_path):
+    _collect(tmp_path / "demo")
+    assert not (tmp_path / ".staging").exists()
+
+
+def test_a_collection_clears_a_dead_runs_staging_of_its_destination_only(tmp_path):
+    dest = tmp_path / "eval"
+    dead = staging_dir(dest, "d" * 64) / "episodes"  # a killed run's, under other params: never reusable
+    beside = staging_dir(tmp_path / "eval-dev", "d" * 64) / "episodes"  # another destination's, maybe running
+    for staged in (dead, beside):
+        staged.mkdir(parents=True)
+        (staged / f"{JOBS[0].episode_id}.mcap").write_bytes(b"an episode")
+    _collect(dest)
+    assert not dead.parent.exists() and (beside / f"{JOBS[0].episode_id}.mcap").is_file()
+    assert sorted(p.name for p in (tmp_path / ".staging").iterdir()) == [beside.parent.name]
+
+
 def test_resume_discards_corrupt_and_foreign_episodes(tmp_path):
     dest = tmp_path / "demo"
     staged = staging_dir(dest, "c" * 64) / "episodes"

@@ -195,6 +195,7 @@ def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tm
     assert {"collect_demo", "blind_actor", "evaluate_blind", "robustness@2", "conditions@2", "report"} <= ran
     # the plan printed first named exactly the stages that then ran
     assert f"`dvc repro` will run {len(ran)} stages" in first.stdout
+    assert not sorted((work / "data").rglob(".staging"))  # every collection cleared its staging
     report = (work / "data/report/report.md").read_text()
     assert "| 2 |" in report and "## Robustness suite" in report
     use = json.loads((work / "data/r2/condition_use.json").read_text())  # the round-2 actor stage wrote it
