@@ -25,6 +25,18 @@ def _source(meta: dict) -> str:
     return f"{record['package']} {record['version']} {record['file']} sha256={record['sha256'][:12]}"
 
 
+def _input_path(artifact: Artifact, recorded: str) -> Path:
+    """Where an input of ``artifact`` recorded as ``recorded`` is, relative to here: a stage records
+    its inputs' paths relative to the directory it ran in, the workspace above ``artifact``, so the
+    nearest ancestor of ``artifact`` holding that path (wherever ``show`` is run from)."""
+    if Path(recorded).is_absolute():
+        return Path(recorded)
+    for base in Path(artifact.path).absolute().parents:
+        if (base / recorded / ARTIFACT_FILE).is_file():
+            return Path(os.path.relpath(base / recorded))
+    return Path(recorded)  # not found: open_artifact says so
+
+
 def lineage_lines(artifact: Artifact, depth: int = 0, seen: set[str] | None = None) -> list[str]:
     """The artifact and, indented below it, the artifacts it was derived from, recursively."""
     seen = set() if seen is None else seen
@@ -39,7 +51,7 @@ def lineage_lines(artifact: Artifact, depth: int = 0, seen: set[str] | None = No
             continue
         seen.add(record["hash"])
         try:
-            parent = open_artifact(record["path"])
+            parent = open_artifact(_input_path(artifact, record["path"]))
         except ArtifactError as err:
             lines.append(f"{pad}  {record['path']}  (unavailable: {err})")
             continue
@@ -81,7 +93,8 @@ def describe(path: Path | str, head: int = 5) -> str:
     path = Path(path)
     if not path.exists():
         raise ArtifactError(f"{path}: does not exist")
-    artifact = open_artifact(os.path.relpath(find_artifact_root(path)))
+    root = find_artifact_root(path)  # absolute, as path.absolute() spells it: relative_to below holds
+    artifact = open_artifact(os.path.relpath(root))
     lines = ["lineage:"] + ["  " + line for line in lineage_lines(artifact)]
     if path.is_dir():
         lines.append(f"files: {len(artifact.files)}")
@@ -89,7 +102,7 @@ def describe(path: Path | str, head: int = 5) -> str:
         if len(artifact.files) > 10:
             lines.append(f"  ... and {len(artifact.files) - 10} more")
         return "\n".join(lines)
-    name = path.absolute().relative_to(artifact.path.absolute()).as_posix()
+    name = path.absolute().relative_to(root).as_posix()
     if name != ARTIFACT_FILE:
         artifact.file(name)  # refuses a tampered file before summarising it
     lines.append(f"file: {name}")

@@ -1,6 +1,7 @@
 """Bad input through `pave-stage`: one error line naming the thing, exit 2, nothing touched."""
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -155,6 +156,21 @@ def test_show_prints_lineage_and_parquet_summary(workspace):
     code, output = _run("show", "data/demo/episodes/r0-Stack-0000003.mcap")
     assert code == 0, output
     assert "kind=collection" in output and "outcome: success" in output and "length: 6" in output
+
+
+def test_show_gives_the_same_answer_from_any_directory(finished_round, monkeypatch):
+    shown = {file: _run("show", file) for file in ("data/r1/labels/diagnostics.json", f"data/demo/{MANIFEST_FILE}")}
+    assert all(code == 0 and "unavailable" not in output for code, output in shown.values()), shown
+    assert "data/r1/pool  kind=pool" in shown["data/r1/labels/diagnostics.json"][1]
+    elsewhere = finished_round.parent / "elsewhere" / "deeper"
+    elsewhere.mkdir(parents=True)
+    monkeypatch.chdir(elsewhere)
+    there = os.path.relpath(finished_round)  # ../../<workspace>
+    for file, (_, expected) in shown.items():
+        for path in (finished_round / file, Path(there) / file):  # absolute, and relative through ..
+            code, output = _run("show", str(path))
+            assert code == 0, output
+            assert output.replace(f"{there}/", "") == expected
 
 
 def test_tampered_manifest_is_refused_by_verify_and_show(workspace):
