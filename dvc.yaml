@@ -376,8 +376,6 @@ stages:
         - pave_core/stats.py
         - pave_core/labels.py
         - pave_core/values.py
-        - pave_core/train
-        - pave_core/normalizer.py
         - pave_core/pool.py
         - pave_core/features.py
         - pave_core/targets.py

@@ -14,6 +14,12 @@ from fractions import Fraction
 import numpy as np
 import torch
 
+# A critic artifact's files (stages/critic.py writes them): V(s_t) of every pooled anchor, and the
+# calibration by value bin. Named here, not beside the critic's training, so that a stage reading
+# the values does not import the actor's model code.
+VALUES_FILE = "values.parquet"
+CALIBRATION_FILE = "calibration.json"
+
 CRITIC_RANKED_SOURCE = "policy"
 ALWAYS_POSITIVE_SOURCES = ("expert", "correction")
 POSITIVE, NEGATIVE, NULL = "positive", "negative", "null"  # the conditions c_t a chunk's actions train under

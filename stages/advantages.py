@@ -14,9 +14,9 @@ from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
 from pave_core.diagnostics import advantage_diagnostics
 from pave_core.episodes.manifest import write_parquet
 from pave_core.labels import ADVANTAGES_FILE, DIAGNOSTICS_FILE, advantage_table
-from pave_core.models.actor import CONFIG_FILE
+from pave_core.models.config import CONFIG_FILE
 from pave_core.pool import pool_frames, pool_members
-from pave_core.train.critic import VALUES_FILE
+from pave_core.values import VALUES_FILE
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, require_made_from, stage_params
 
 READS = ("sim", "advantages")

@@ -20,8 +20,8 @@ from pave_core.models.actor import load_actor
 from pave_core.models.critic import CriticConfig
 from pave_core.models.tokenizer import load_tokenizer
 from pave_core.pool import pool_anchors, pool_members
-from pave_core.train.critic import (CALIBRATION_FILE, VALUES_FILE, calibration_table, frozen_state_tokens,
-                                    score_pool, value_targets)
+from pave_core.train.critic import calibration_table, frozen_state_tokens, score_pool, value_targets
+from pave_core.values import CALIBRATION_FILE, VALUES_FILE
 from stages.common import (DATA_ROOT, StageError, artifact_dir, existing_output, run_in_ranks, runtime_lineage,
                            stage_params, stage_runtime)
 

@@ -23,7 +23,7 @@ from pave_core.episodes.mcap_episode import read_episode
 from pave_core.labels import LABELS_FILE
 from pave_core.report import RoundResults, render_report, write_plots
 from pave_core.sim.env import Observation
-from pave_core.train.critic import CALIBRATION_FILE
+from pave_core.values import CALIBRATION_FILE
 from pave_core.labels import DIAGNOSTICS_FILE
 from stages.actor import TRAIN_LOG_FILE
 from stages.common import DATA_ROOT, StageError, artifact_dir, stage_params

@@ -104,10 +104,11 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
-def _top_level_imports(path: Path) -> set[str]:
-    """Project modules a file imports when it is imported: statements at module level (also inside
-    top-level if/try blocks, not `if TYPE_CHECKING:`), not inside functions, where the slow
-    simulator imports wait."""
+def _project_imports(path: Path, in_functions: bool) -> set[str]:
+    """Project modules a file imports: the statements at module level (also inside top-level
+    if/try blocks, not `if TYPE_CHECKING:`), which run when it is imported, and with
+    ``in_functions`` those inside its functions and classes too, which run when they are called
+    (the lazy imports of the simulator and of the encoder families wait there)."""
     names, todo = set(), list(ast.parse(path.read_text()).body)
     while todo:
         node = todo.pop()
@@ -116,6 +117,10 @@ def _top_level_imports(path: Path) -> set[str]:
         elif isinstance(node, (ast.If, ast.Try)):
             todo += node.body + node.orelse + getattr(node, "finalbody", []) + \
                 [n for handler in getattr(node, "handlers", []) for n in handler.body]
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) and in_functions:
+            todo += node.body
+        elif isinstance(node, (ast.With, ast.For, ast.While)) and in_functions:
+            todo += node.body + getattr(node, "orelse", [])
         elif isinstance(node, ast.Import):
             names |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
@@ -124,8 +129,9 @@ def _top_level_imports(path: Path) -> set[str]:
     return {n for n in names if n.split(".")[0] in PROJECT_PACKAGES and _module_file(n)}
 
 
-def imported_project_files(module: str) -> set[str]:
-    """Every project file importing ``module`` executes: its imports' closure, parent packages included."""
+def imported_project_files(module: str, in_functions: bool = False) -> set[str]:
+    """Every project file importing ``module`` executes (its imports' closure, parent packages
+    included); with ``in_functions``, every one its functions can import when they run as well."""
     seen, todo = set(), [module]
     while todo:
         name = todo.pop()
@@ -134,7 +140,7 @@ def imported_project_files(module: str) -> set[str]:
             parent = ".".join(parts[:i])
             if parent not in seen and _module_file(parent):
                 seen.add(parent)
-                todo += sorted(_top_level_imports(_module_file(parent)))
+                todo += sorted(_project_imports(_module_file(parent), in_functions))
     return {_module_file(n).relative_to(ROOT).as_posix() for n in seen}
 
 
@@ -151,12 +157,13 @@ def test_import_closure_matches_what_python_imports():
 
 @pytest.mark.parametrize("stage", sorted(STAGE_MODULES))
 def test_stage_deps_name_every_project_file_it_imports(stage):
-    """Project code is imported at module level (robosuite and mujoco, the slow imports, are the
-    only lazy ones, inside pave_core/sim), so the import closure of the stage module finds all of it."""
+    """The import closure of the stage module, counting the imports inside functions (an encoder
+    family's module, imported when an encoder is built), finds every project file it can run."""
     deps = _definition(stage)["deps"]
     for dep in deps:
         assert dep.startswith("data/") or (ROOT / dep).exists(), dep
-    imported = {f for f in imported_project_files(STAGE_MODULES[stage]) if not f.endswith("__init__.py")}
+    imported = {f for f in imported_project_files(STAGE_MODULES[stage], in_functions=True)
+                if not f.endswith("__init__.py")}
     uncovered = [f for f in sorted(imported) if not any(f == d or f.startswith(d.rstrip("/") + "/") for d in deps)]
     assert not uncovered, f"{stage}: deps miss {uncovered}"
 

@@ -1,83 +1,31 @@
-"""PAVE world-action actor: frozen encoder (V-JEPA 2 or DINOv2) + LoRA Qwen2 + flow-matching DiT (paper section 3.1)."""
+"""PAVE world-action actor: frozen encoder (V-JEPA 2 or DINOv2) + LoRA Qwen2 + flow-matching DiT (paper section 3.1).
 
-from pave_core.models.action_expert import (
-    ActionExpert,
-    euler_time_conditions,
-    flow_interpolate,
-    flow_matching_loss,
-    sample_actions,
-)
-from pave_core.models.actor import (
-    ActorBatch,
-    WorldActionActor,
-    actor_loss,
-    load_actor,
-    parameter_counts,
-    save_actor,
-)
-from pave_core.models.backbone import WorldActionBackbone
-from pave_core.models.config import (
-    ActionExpertConfig,
-    ActorConfig,
-    BackboneConfig,
-    Dinov2EncoderConfig,
-    EncoderConfig,
-    VJEPA2EncoderConfig,
-    encoder_config,
-)
-from pave_core.models.encoders import (
-    Dinov2Encoder,
-    FrozenVisualEncoder,
-    VJEPA2Encoder,
-    check_dinov2_checkpoint,
-    check_vjepa2_checkpoint,
-    frozen_encoder,
-    pair_tokens,
-)
-from pave_core.models.predictors import LocalPredictor, MultiHorizonPredictor, masked_cosine_loss
-from pave_core.models.tokenizer import (
-    ADVANTAGE_PHRASES,
-    Condition,
-    build_word_tokenizer,
-    format_prompt,
-    load_tokenizer,
-    tokenize_prompts,
-)
+The names below are imported from their submodule on first use, not with the package: importing
+one submodule (``pave_core.models.config``, which the pool and relabel stages read through
+pave_core.features) would otherwise import every other one, transformers' Qwen2 and peft included.
+"""
 
-__all__ = [
-    "ADVANTAGE_PHRASES",
-    "ActionExpert",
-    "ActionExpertConfig",
-    "ActorBatch",
-    "ActorConfig",
-    "BackboneConfig",
-    "Condition",
-    "Dinov2Encoder",
-    "Dinov2EncoderConfig",
-    "EncoderConfig",
-    "FrozenVisualEncoder",
-    "LocalPredictor",
-    "MultiHorizonPredictor",
-    "VJEPA2Encoder",
-    "VJEPA2EncoderConfig",
-    "WorldActionActor",
-    "WorldActionBackbone",
-    "actor_loss",
-    "build_word_tokenizer",
-    "check_dinov2_checkpoint",
-    "check_vjepa2_checkpoint",
-    "encoder_config",
-    "euler_time_conditions",
-    "flow_interpolate",
-    "flow_matching_loss",
-    "format_prompt",
-    "frozen_encoder",
-    "load_actor",
-    "load_tokenizer",
-    "masked_cosine_loss",
-    "pair_tokens",
-    "parameter_counts",
-    "sample_actions",
-    "save_actor",
-    "tokenize_prompts",
-]
+import importlib
+
+_SUBMODULE_OF = {name: submodule for submodule, names in {
+    "action_expert": ("ActionExpert", "euler_time_conditions", "flow_interpolate", "flow_matching_loss",
+                      "sample_actions"),
+    "actor": ("ActorBatch", "WorldActionActor", "actor_loss", "load_actor", "parameter_counts", "save_actor"),
+    "backbone": ("WorldActionBackbone",),
+    "config": ("ActionExpertConfig", "ActorConfig", "BackboneConfig", "Dinov2EncoderConfig", "EncoderConfig",
+               "VJEPA2EncoderConfig", "encoder_config"),
+    "encoders": ("FrozenVisualEncoder", "frozen_encoder", "pair_tokens"),
+    "encoders.dinov2": ("Dinov2Encoder", "check_dinov2_checkpoint"),
+    "encoders.vjepa2": ("VJEPA2Encoder", "check_vjepa2_checkpoint"),
+    "predictors": ("LocalPredictor", "MultiHorizonPredictor", "masked_cosine_loss"),
+    "tokenizer": ("ADVANTAGE_PHRASES", "Condition", "build_word_tokenizer", "format_prompt", "load_tokenizer",
+                  "tokenize_prompts"),
+}.items() for name in names}
+
+__all__ = sorted(_SUBMODULE_OF)
+
+
+def __getattr__(name: str):
+    if name not in _SUBMODULE_OF:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_SUBMODULE_OF[name]}"), name)

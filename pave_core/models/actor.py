@@ -17,12 +17,11 @@ from pave_core.models.action_expert import (
     sample_actions,
 )
 from pave_core.models.backbone import WorldActionBackbone
-from pave_core.models.config import ActorConfig
+from pave_core.models.config import CONFIG_FILE, ActorConfig
 from pave_core.models.encoders import frozen_encoder
 from pave_core.models.predictors import LocalPredictor, MultiHorizonPredictor, masked_cosine_loss
 from pave_core.models.seeding import ActorSeeds, seeded
 
-CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
 
 

@@ -8,10 +8,12 @@ JSON and `load_actor` rebuilds exactly the modules that were saved. Two presets 
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Tag, TypeAdapter, model_validator
-from transformers import Dinov2Config, Qwen2Config, VJEPA2Config
+
+if TYPE_CHECKING:  # imported where a model is built (to_hf): a stage that only reads configs skips transformers
+    from transformers import Dinov2Config, Qwen2Config, VJEPA2Config
 
 
 class _Frozen(BaseModel):
@@ -97,6 +99,8 @@ class VJEPA2EncoderConfig(_EncoderBase):
         }
 
     def to_hf(self) -> VJEPA2Config:
+        from transformers import VJEPA2Config
+
         # The V-JEPA masked-latent predictor is built by VJEPA2Model but never run or kept by PAVE;
         # a one-layer, one-head, narrow one makes that throwaway construction cheap.
         return VJEPA2Config(
@@ -153,6 +157,8 @@ class Dinov2EncoderConfig(_EncoderBase):
         }
 
     def to_hf(self) -> Dinov2Config:
+        from transformers import Dinov2Config
+
         return Dinov2Config(**self.size_fields())
 
 
@@ -207,6 +213,8 @@ class BackboneConfig(_Frozen):
         }
 
     def to_hf(self) -> Qwen2Config:
+        from transformers import Qwen2Config
+
         return Qwen2Config(
             **self.size_fields(),
             rms_norm_eps=self.rms_norm_eps,
@@ -229,6 +237,11 @@ class ActionExpertConfig(_Frozen):
         if self.hidden_size % self.num_heads or self.hidden_size % 2:
             raise ValueError("action expert hidden_size must be even and divisible by num_heads")
         return self
+
+
+# An actor directory's ActorConfig as JSON (pave_core.models.actor saves and loads it); named here, so
+# that a stage reading an actor's sizes (the advantages stage: chunk_size) skips the model code.
+CONFIG_FILE = "config.json"
 
 
 class ActorConfig(_Frozen):

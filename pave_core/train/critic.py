@@ -29,10 +29,6 @@ from pave_core.runtime import CPU, Runtime
 from pave_core.values import distributional_value_loss, episode_rewards, normalized_return, returns_to_go, two_hot
 
 
-VALUES_FILE = "values.parquet"
-CALIBRATION_FILE = "calibration.json"
-
-
 @torch.no_grad()
 def frozen_state_tokens(actor: WorldActionActor, tokenizer, current: torch.Tensor, instructions: Sequence[str],
                         batch_size: int = 256, runtime: Runtime = CPU) -> torch.Tensor:
