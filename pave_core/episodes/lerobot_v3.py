@@ -252,37 +252,54 @@ class _VideoWriter:
                 "video.fps": EXPORT_FPS, "video.channels": 3, "is_depth_map": False, "has_audio": False}
 
 
+# The statistics LeRobot's stats writer (lerobot.datasets.compute_stats) keeps of every feature but
+# strings, in its order: LeRobot estimates the quantiles from per-episode histograms; these are exact.
+QUANTILES = (1, 10, 50, 90, 99)
+
+
 def _stats(values: np.ndarray) -> dict:
-    """LeRobot's per-feature statistics over frames (axis 0) of (n, d) values."""
+    """LeRobot's statistics of a feature over frames (axis 0) of (n, d) values (bools as 0 / 1)."""
     values = np.asarray(values, np.float64)
     stats = {"min": values.min(0), "max": values.max(0), "mean": values.mean(0), "std": values.std(0),
              "count": np.array([len(values)])}
-    for q in (1, 10, 50, 90, 99):
+    for q in QUANTILES:
         stats[f"q{q:02d}"] = np.quantile(values, q / 100, axis=0)
     return {key: value.tolist() for key, value in stats.items()}
 
 
+def _quantile_of_counts(counts: np.ndarray, q: float) -> float:
+    """np.quantile's (linear) q-quantile of values 0..len(counts) - 1 that occur counts[v] times each:
+    exact, without holding every pixel of a dataset in memory."""
+    cumulative = np.cumsum(counts)
+    position = q * (cumulative[-1] - 1)
+    # the k-th smallest value (from 0) is the first whose cumulative count exceeds k
+    below, above = np.searchsorted(cumulative, [np.floor(position), np.ceil(position)], side="right")
+    return below + (position - np.floor(position)) * (above - below)
+
+
 class _ImageStats:
-    """Per-channel statistics of images scaled to [0, 1], shaped (3, 1, 1) as LeRobot's are."""
+    """Per-channel statistics of images scaled to [0, 1], shaped (3, 1, 1) as LeRobot's are, from
+    the count of each channel's 256 values."""
 
     def __init__(self) -> None:
-        self.count, self.sum, self.squares = 0, np.zeros(3), np.zeros(3)
-        self.min, self.max = np.full(3, np.inf), np.full(3, -np.inf)
+        self.images, self.counts = 0, np.zeros((3, 256), np.int64)
 
     def add(self, images: np.ndarray) -> None:
-        pixels = images.reshape(-1, 3).astype(np.float64) / 255.0
-        self.count += len(images)
-        self.sum += pixels.sum(0)
-        self.squares += (pixels ** 2).sum(0)
-        self.min, self.max = np.minimum(self.min, pixels.min(0)), np.maximum(self.max, pixels.max(0))
+        self.images += len(images)
+        for channel in range(3):
+            self.counts[channel] += np.bincount(images[..., channel].ravel(), minlength=256)
 
-    def result(self, pixels_per_image: int) -> dict:
-        n = self.count * pixels_per_image
-        mean = self.sum / n
-        std = np.sqrt(np.maximum(self.squares / n - mean ** 2, 0.0))
-        shaped = lambda v: v.reshape(3, 1, 1).tolist()  # noqa: E731
-        return {"min": shaped(self.min), "max": shaped(self.max), "mean": shaped(mean), "std": shaped(std),
-                "count": [self.count]}
+    def result(self) -> dict:
+        levels = np.arange(256) / 255.0
+        pixels = self.counts.sum(1)
+        mean = self.counts @ levels / pixels
+        std = np.sqrt(np.maximum(self.counts @ levels ** 2 / pixels - mean ** 2, 0.0))
+        seen = self.counts > 0
+        stats = {"min": levels[seen.argmax(1)], "max": levels[255 - seen[:, ::-1].argmax(1)], "mean": mean,
+                 "std": std, "count": [self.images]}
+        for q in QUANTILES:
+            stats[f"q{q:02d}"] = np.array([_quantile_of_counts(channel, q / 100) for channel in self.counts]) / 255.0
+        return {key: value if key == "count" else value.reshape(3, 1, 1).tolist() for key, value in stats.items()}
 
 
 def _tasks_table(tasks: list[str]) -> pa.Table:
@@ -314,7 +331,7 @@ class _DatasetWriter:
         self._data = pq.ParquetWriter(path, _data_schema(vcodec is not None), compression="snappy")
         self._videos: dict[str, _VideoWriter] = {}
         self._image_stats = {key: _ImageStats() for key in EXPORT_IMAGE_KEYS.values()}
-        self._vectors: dict[str, list[np.ndarray]] = {"observation.state": [], "action": []}
+        self._columns: dict[str, list[np.ndarray]] = {}  # every other feature's values, episode by episode
 
     def add(self, episode: Episode, path: Path) -> None:
         size = episode.meta.image_size
@@ -322,8 +339,12 @@ class _DatasetWriter:
             raise LeRobotFormatError(f"{path}: image_size {size}, but earlier episodes have {self.image_size}")
         self.image_size = size
         index, length = len(self.episodes), episode.meta.length + 1
-        self._data.write_table(_episode_frames(episode, index, self.frames, self.tasks.index(episode.meta.instruction),
-                                               self.vcodec is not None))
+        frames = _episode_frames(episode, index, self.frames, self.tasks.index(episode.meta.instruction),
+                                 self.vcodec is not None)
+        self._data.write_table(frames)
+        for key in frames.column_names:
+            if key not in self._image_stats:
+                self._columns.setdefault(key, []).append(np.asarray(frames.column(key).to_pylist()).reshape(length, -1))
         row = {"episode_index": index, "tasks": [episode.meta.instruction], "length": length, "data/chunk_index": 0,
                "data/file_index": 0, "dataset_from_index": self.frames, "dataset_to_index": self.frames + length,
                SPLIT_COLUMN: episode.meta.split}
@@ -332,8 +353,6 @@ class _DatasetWriter:
             if self.vcodec is not None:
                 row.update(self._add_video(key, episode.images[view]))
         self.episodes.append({**row, "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0})
-        self._vectors["observation.state"].append(episode.proprio)
-        self._vectors["action"].append(_frame_steps(episode)[0])
         self.frames += length
 
     def _add_video(self, key: str, images: np.ndarray) -> dict:
@@ -358,16 +377,16 @@ class _DatasetWriter:
         episodes_path.parent.mkdir(parents=True)
         pq.write_table(pa.Table.from_pylist(self.episodes), episodes_path)
         pq.write_table(_tasks_table(self.tasks), self.root / TASKS_FILE)
-        stats = {key: _stats(np.concatenate(values)) for key, values in self._vectors.items()}
-        stats.update({key: s.result(self.image_size ** 2) for key, s in self._image_stats.items()})
+        features = _export_features(self.image_size, self.vcodec is not None, video_info)
+        stats = {key: self._image_stats[key].result() if key in self._image_stats else
+                 _stats(np.concatenate(self._columns[key])) for key in features}  # info.json's order
         (self.root / STATS_FILE).write_bytes(_json_bytes(stats))
         count = len(self.episodes)
         info = {"codebase_version": CODEBASE_VERSION, "robot_type": "panda", "total_episodes": count,
                 "total_frames": self.frames, "total_tasks": len(self.tasks), "chunks_size": 1000,
                 "data_files_size_in_mb": 100, "video_files_size_in_mb": 200, "fps": EXPORT_FPS,
                 "splits": {"train": f"0:{count}"}, "data_path": DATA_PATH,
-                "video_path": VIDEO_PATH if self.vcodec is not None else None,
-                "features": _export_features(self.image_size, self.vcodec is not None, video_info)}
+                "video_path": VIDEO_PATH if self.vcodec is not None else None, "features": features}
         (self.root / INFO_FILE).write_bytes(_json_bytes(info))
 
 

@@ -1,6 +1,7 @@
 """LeRobotDataset v3 import and export: round trips, openpi's LIBERO layout, malformed datasets refused."""
 
 import dataclasses
+import io
 import json
 import shutil
 
@@ -8,6 +9,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from PIL import Image
 from typer.testing import CliRunner
 
 from pave_core.artifacts import ArtifactWriter, open_artifact, sha256_file
@@ -108,6 +110,40 @@ def test_png_export_is_v3_and_imports_back_identical(tmp_path):
     assert f"source=LeRobotDataset v3 {dataset} (4 files hashed, fps 20)" in describe(back)  # pave-stage show
     for row in read_manifest(artifact, "demo").to_dicts():
         assert split_of(row["init_state_id"]) == "demo" and row["init_state_id"] >= 500_000
+
+
+LEROBOT_STATS = ["min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"]
+
+
+def _expected_stats(values: np.ndarray, count: int) -> dict:
+    """What LeRobot's stats writer estimates, computed exactly: per column of (n, d) values."""
+    stats = {"min": values.min(0), "max": values.max(0), "mean": values.mean(0), "std": values.std(0)}
+    stats |= {f"q{q:02d}": np.quantile(values, q / 100, axis=0) for q in (1, 10, 50, 90, 99)}
+    return {**stats, "count": [count]}
+
+
+def test_the_exports_stats_are_lerobots_for_every_feature(tmp_path):
+    dataset = export_collection(_collection(tmp_path / "demo"), tmp_path / "v3")
+    features = json.loads((dataset / "meta/info.json").read_text())["features"]
+    stats = json.loads((dataset / "meta/stats.json").read_text())
+    assert list(stats) == list(features)  # next.done, next.reward, next.success and the indices too
+    assert all(list(feature) == LEROBOT_STATS for feature in stats.values())
+    data = pq.read_table(dataset / "data/chunk-000/file-000.parquet")
+    for key, feature in features.items():
+        if feature["dtype"] == "image":  # per channel over every pixel, in [0, 1], shaped (3, 1, 1) as LeRobot's
+            pixels = np.concatenate([np.asarray(Image.open(io.BytesIO(image["bytes"]))).reshape(-1, 3)
+                                     for image in data.column(key).to_pylist()]) / 255.0
+            expected = {k: v if k == "count" else np.asarray(v).reshape(3, 1, 1)
+                        for k, v in _expected_stats(pixels, data.num_rows).items()}
+        else:
+            expected = _expected_stats(np.asarray(data.column(key).to_pylist(), np.float64).reshape(data.num_rows, -1),
+                                       data.num_rows)
+        for name, value in expected.items():
+            np.testing.assert_allclose(stats[key][name], value, rtol=1e-12, atol=1e-12, err_msg=f"{key} {name}")
+    assert stats["next.done"]["mean"] == [0.2]  # 2 of 10 frames end an episode
+    assert features["observation.state"]["names"] == [  # the end-effector pose, not joint positions
+        "eef_pos_x", "eef_pos_y", "eef_pos_z", "eef_quat_x", "eef_quat_y", "eef_quat_z", "eef_quat_w",
+        "gripper_qpos_0", "gripper_qpos_1"]
 
 
 def _files(root):
