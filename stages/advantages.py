@@ -14,9 +14,9 @@ from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
 from pave_core.diagnostics import advantage_diagnostics
 from pave_core.episodes.manifest import write_parquet
 from pave_core.labels import ADVANTAGES_FILE, DIAGNOSTICS_FILE, advantage_table
-from pave_core.models.actor import CONFIG_FILE
+from pave_core.models.config import CONFIG_FILE
 from pave_core.pool import pool_frames, pool_members
-from pave_core.train.critic import VALUES_FILE
+from pave_core.values import VALUES_FILE
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, require_made_from, stage_params
 
 READS = ("sim", "advantages")
@@ -27,10 +27,11 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     dest = artifact_dir("advantages", round, data_root)
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
     critic = open_artifact(artifact_dir("critic", round, data_root), kind="critic")
-    if existing_output(dest, chash, [pool, critic]) is not None:
+    members = pool_members(pool)
+    if existing_output(dest, chash, [pool, critic], reads=members) is not None:
         return dest
     require_made_from(critic, pool)
-    frames = pool_frames(pool_members(pool))
+    frames = pool_frames(members)
     values = pq.read_table(critic.file(VALUES_FILE))
     if values["episode_id"].to_pylist() != frames["episode_id"].to_pylist() or \
             values["t"].to_pylist() != frames["t"].to_pylist():
