@@ -38,7 +38,7 @@ def run_task(args: tuple[str, int, int | None]) -> dict:
     import numpy as np
 
     from pave_core.episodes.splits import init_state_ids
-    from pave_core.sim.behaviour import classify_behaviour
+    from pave_core.sim.behaviour import expert_episode
     from pave_core.sim.families import make_env, make_expert
     from pave_core.sim.tasks import STRATEGIES, get_task
 
@@ -49,22 +49,10 @@ def run_task(args: tuple[str, int, int | None]) -> dict:
         t0 = time.perf_counter()
         lengths, successes, named = [], [], collections.Counter()
         for state in init_state_ids("demo", n_episodes):
-            expert = make_expert(task, strategy)
-            obs = env.reset(state)
-            expert.reset(obs)
-            eef, objects, actions = [obs.eef_pos], [obs.object_pos], []
-            for _ in range(horizon):
-                action = expert.act(obs)
-                result = env.step(action)
-                obs = result.observation
-                eef.append(obs.eef_pos)
-                objects.append(obs.object_pos)
-                actions.append(action)
-                if result.success:
-                    break
-            successes.append(result.success)
-            lengths.append(len(actions))
-            named[classify_behaviour(np.array(eef), np.array(objects), np.array(actions))] += 1
+            episode = expert_episode(env, make_expert(task, strategy), state, horizon)
+            successes.append(episode.success)
+            lengths.append(episode.length)
+            named[episode.behaviour] += 1
         won = [n for n, s in zip(lengths, successes) if s]
         rows[strategy] = {
             "episodes": n_episodes, "success_rate": round(float(np.mean(successes)), 4),

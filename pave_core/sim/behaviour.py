@@ -20,12 +20,14 @@ cube, PickPlaceCan's can). LIBERO's tasks have no strategies: their episodes are
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from pave_core.sim.tasks import get_task
 
-__all__ = ["ALIGN_RADIUS", "BEHAVIOURS", "DETOUR_EXCURSION", "DETOUR_RISE", "LOW_HEIGHT", "classify_behaviour",
-           "episode_behaviour"]
+__all__ = ["ALIGN_RADIUS", "BEHAVIOURS", "DETOUR_EXCURSION", "DETOUR_RISE", "LOW_HEIGHT", "ExpertEpisode",
+           "classify_behaviour", "episode_behaviour", "expert_episode"]
 
 BEHAVIOURS = ("direct", "detour", "hasty", "other")
 # The detour's pass goes 0.15 m aside and 0.05 m up; the direct and hasty experts never rise above
@@ -73,3 +75,32 @@ def episode_behaviour(task: str, eef_pos: np.ndarray, object_pos: np.ndarray, ac
     if get_task(task).family != "robosuite":
         return None
     return classify_behaviour(eef_pos, object_pos, actions)
+
+
+@dataclass(frozen=True)
+class ExpertEpisode:
+    """One scripted episode's privileged trajectory, its success and the strategy it was read as."""
+
+    success: bool
+    length: int
+    behaviour: str
+
+
+def expert_episode(env, expert, init_state_id: int, horizon: int) -> ExpertEpisode:
+    """Run ``expert`` (a scripted :class:`~pave_core.sim.experts.Expert`) in ``env`` from one init
+    state until success or ``horizon`` steps, and classify what it did (the check of
+    benchmarks/bench_strategies.py and tests/sim/test_experts.py; collection does the same per
+    recorded episode)."""
+    obs = env.reset(init_state_id)
+    expert.reset(obs)
+    eef, objects, actions, success = [obs.eef_pos], [obs.object_pos], [], False
+    for _ in range(horizon):
+        actions.append(expert.act(obs))
+        result = env.step(actions[-1])
+        obs = result.observation
+        eef.append(obs.eef_pos)
+        objects.append(obs.object_pos)
+        if result.success:
+            success = True
+            break
+    return ExpertEpisode(success, len(actions), classify_behaviour(np.array(eef), np.array(objects), np.array(actions)))

@@ -63,28 +63,3 @@ def test_only_the_approach_before_the_first_grasp_counts():
 def test_libero_episodes_are_not_classified():
     assert episode_behaviour("libero_object.0", *_trajectory(CUBE + [0, 0, 0.1], CUBE)) is None
     assert episode_behaviour("Lift", *_trajectory(CUBE + [0, 0, 0.1], CUBE)) == "direct"
-
-
-@pytest.mark.sim
-@pytest.mark.parametrize("task,states", [("Lift", range(6)), ("Stack", range(3)), ("PickPlaceCan", range(2))])
-def test_the_experts_episodes_are_named_by_their_strategy(task, states):
-    from pave_core.sim.families import make_env, make_expert
-    from pave_core.sim.tasks import STRATEGIES, get_task
-
-    with make_env(task, render=False) as env:
-        for strategy in STRATEGIES:
-            for state in states:
-                expert = make_expert(task, strategy)
-                obs = env.reset(state)
-                expert.reset(obs)
-                eef, objects, actions = [obs.eef_pos], [obs.object_pos], []
-                for _ in range(get_task(task).horizon):
-                    actions.append(expert.act(obs))
-                    result = env.step(actions[-1])
-                    obs = result.observation
-                    eef.append(obs.eef_pos)
-                    objects.append(obs.object_pos)
-                    if result.success:
-                        break
-                named = classify_behaviour(np.array(eef), np.array(objects), np.array(actions))
-                assert named == strategy, f"{task} state {state}: {strategy} read as {named}"

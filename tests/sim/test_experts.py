@@ -1,9 +1,11 @@
 import numpy as np
 import pytest
 
-from pave_core.sim.families import make_env, make_expert
-from pave_core.sim.tasks import get_task
+from pave_core.episodes.splits import init_state_ids
+from pave_core.sim.behaviour import expert_episode
 from pave_core.sim.experts import finger_axis_angle
+from pave_core.sim.families import make_env, make_expert
+from pave_core.sim.tasks import STRATEGIES, get_task
 
 pytestmark = pytest.mark.sim
 
@@ -38,6 +40,31 @@ def test_expert_succeeds(task):
             assert set(np.unique(actions[:, 6])) <= {-1.0, 1.0}
             if task != "Stack":
                 assert np.all(actions[:, 3:6] == 0.0)  # position-only
+
+
+# Each strategy on the first demo states, to the horizon (benchmarks/bench_strategies.py measures
+# more): successes and the successful episodes' mean length. Direct and detour always succeed, the
+# detour about 1.3-2x as long; hasty fails on about half. The physics is deterministic, so the counts
+# are exact; the lengths get a step's slack.
+STRATEGY_RATES = {
+    "Lift": (20, {"direct": (20, 34.65), "detour": (20, 68.8), "hasty": (11, 38.09)}),
+    "Stack": (10, {"direct": (10, 74.4), "detour": (10, 108.2), "hasty": (4, 67.75)}),
+    "PickPlaceCan": (8, {"direct": (8, 157.62), "detour": (8, 197.62), "hasty": (3, 127.67)}),
+}
+
+
+@pytest.mark.parametrize("task", list(STRATEGY_RATES))
+def test_strategies_rates_lengths_and_what_the_classifier_names_them(task):
+    states, expected = STRATEGY_RATES[task]
+    with make_env(task, render=False) as env:
+        for strategy in STRATEGIES:
+            episodes = [expert_episode(env, make_expert(task, strategy), state, get_task(task).horizon)
+                        for state in init_state_ids("demo", states)]
+            successes, mean_length = expected[strategy]
+            won = [e.length for e in episodes if e.success]
+            assert len(won) == successes, f"{task} {strategy}: {len(won)}/{states} succeeded"
+            assert np.mean(won) == pytest.approx(mean_length, abs=1.0), f"{task} {strategy}"
+            assert [e.behaviour for e in episodes] == [strategy] * states, f"{task} {strategy}: misnamed"
 
 
 def test_expert_deterministic():
