@@ -188,9 +188,11 @@ def loss_table(rounds: list[RoundResults]) -> str:
 
 
 def efficiency_table(efficiency: dict, actor_hash: str) -> str:
-    return _table(["p50 ms / chunk", "p95 ms / chunk", "online parameters", "offline-only parameters",
-                   "peak RSS MiB", "actor artifact"],
-                  [[f"{efficiency['p50_ms']:.2f}", f"{efficiency['p95_ms']:.2f}", f"{efficiency['online_parameters']:,}",
+    guided = efficiency["guided"]
+    return _table(["p50 ms / chunk", "p95 ms / chunk", f"p50 ms, guidance w = {guided['guidance']:g}",
+                   "guided / plain", "online parameters", "offline-only parameters", "peak RSS MiB", "actor artifact"],
+                  [[f"{efficiency['p50_ms']:.2f}", f"{efficiency['p95_ms']:.2f}", f"{guided['p50_ms']:.2f}",
+                    f"{guided['p50_ratio']:.2f}x", f"{efficiency['online_parameters']:,}",
                     f"{efficiency['offline_only_parameters']:,}", f"{efficiency['peak_rss_mib']:.0f}",
                     _short(actor_hash)]])
 
@@ -326,7 +328,8 @@ the pool's mean also scores well here: read the AUCs above for what the values r
 
 Batch 1, one torch thread, {efficiency['calls']} timed calls on a held-out observation, measured when this
 report was written (a timing, so it varies from run to run); peak RSS of a process that only loads the
-policy and acts.
+policy and acts. Guidance runs the null condition beside the conditional one in the same batch: its
+calls alternate with the plain ones, and the ratio is of their medians.
 
 {efficiency_table(efficiency, last.hashes['actor'])}
 

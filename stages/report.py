@@ -104,7 +104,7 @@ def run(params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     last_eval, last_actor = loaded[-1][1]
     observation, instruction = first_observation(last_eval)
     efficiency = measure_online_efficiency(last_actor.path, observation, instruction,
-                                           calls=params.report.latency_calls)
+                                           calls=params.report.latency_calls, guidance=params.evaluate.guidance)
     if dest.exists():  # a report is a leaf nothing reads back: replace it (dvc repro removes it itself)
         shutil.rmtree(dest)
     with ArtifactWriter(dest, kind="report", stage="report", round=last.round, config_hash=chash,

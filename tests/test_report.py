@@ -79,8 +79,10 @@ def test_condition_use_table_sets_each_flip_gain_beside_the_base_actors():
 def test_report_has_every_section_and_weighted_calibration_error():
     text = render_report([_round(0, 0.5, 0.0), _round(1, 1.0, 0.5)], ["Lift", "Stack"],
                          {"p50_ms": 10.0, "p95_ms": 20.0, "online_parameters": 1000, "offline_only_parameters": 10,
-                          "peak_rss_mib": 400.0, "calls": 5},
+                          "peak_rss_mib": 400.0, "calls": 5,
+                          "guided": {"p50_ms": 19.0, "p95_ms": 30.0, "guidance": 2.0, "p50_ratio": 1.9}},
                          {"params": "`p`", "condition": "positive", "split": "heldout", "execute_steps": 20}, BLIND)
+    assert "| 10.00 | 20.00 | 19.00 | 1.90x | 1,000 | 10 | 400 |" in text  # guidance w = 2 beside the plain latency
     for heading in ("Success per round on heldout", "Robustness suite", "Test-condition sensitivity",
                     "Label diagnostics", "Critic calibration", "Labels per round", "Actor training",
                     "Online efficiency", "Rollouts"):

@@ -12,6 +12,7 @@ from safetensors import safe_open
 
 from pave_core.artifacts import ArtifactWriter, open_artifact
 from pave_core.config import ActorParams, EvolveActorParams, Params, config_hash
+from pave_core.efficiency import measure_online_efficiency
 from pave_core.episodes.manifest import write_parquet
 from pave_core.features import ENCODER_FILE, load_features
 from pave_core.labels import LABELS_FILE, LABELS_SCHEMA
@@ -112,6 +113,16 @@ def test_guidance_one_keeps_the_policys_bytes_and_zero_is_the_null_condition(tra
     assert np.array_equal(chunk(condition="null", guidance=3.0), chunk(condition="null"))  # nothing to guide away from
     guided = chunk(guidance=2.0)
     assert guided.shape == (20, 7) and not np.allclose(guided, plain, atol=1e-4)
+
+
+def test_online_efficiency_times_the_guided_policy_beside_the_plain_one(trained):
+    actor_dir, _, _ = trained
+    observation = FakeEnvSpec(image_size=64).build("Lift").reset(3)
+    measured = measure_online_efficiency(actor_dir, observation, "lift the red cube", calls=3, warmup=1)
+    assert measured["calls"] == 3 and measured["p50_ms"] > 0 and measured["online_parameters"] > 0
+    assert measured["guided"]["guidance"] == 2.0  # w = 1 runs one branch: the cost is timed at w = 2
+    assert measured["guided"]["p50_ratio"] == round(measured["guided"]["p50_ms"] / measured["p50_ms"], 3)
+    assert measure_online_efficiency(actor_dir, observation, "x", calls=2, warmup=0, guidance=3.0)["guided"]["guidance"] == 3.0
 
 
 def test_mixture_shares_and_target_rows_of_two_parts(trained):
