@@ -17,7 +17,10 @@ cross-fitted (each episode scored by critics that never trained on it):
   of the chunk advantage against "this chunk is direct";
 - ``condition_use``: whether a trained actor reads its condition at all: how much worse it fits
   its own labelled chunks when their label is flipped (a label that changes nothing in the fit
-  cannot change an action at test time).
+  cannot change an action at test time), beside what a reader of the label alone would score on
+  the same chunks (``label_reader_flip_gain``): flow-matching noise makes that figure small even
+  for a label that is read, so it is no proof of an unused one; what the actor does under each
+  label (the conditions stage's behaviour shares) is.
 """
 
 from __future__ import annotations
@@ -160,8 +163,58 @@ def at_most_per_group(groups: np.ndarray, cap: int, seed: int) -> np.ndarray:
 FLIPPED = {"positive": "negative", "negative": "positive"}
 
 
+# flow times of the closed-form expectation below (midpoints: tau = 0 and 1 are never drawn)
+_READER_TAUS = (np.arange(200) + 0.5) / 200
+
+
+def gaussian_flow_loss(mean: np.ndarray, std: np.ndarray, model_mean: np.ndarray, model_std: np.ndarray) -> np.ndarray:
+    """Eq. 3's expected loss per coordinate, E_tau E ||v(x_tau) - (a - eps)||^2, for actions
+    a ~ N(mean, std^2) and eps ~ N(0, 1), of the exact flow velocity of a Gaussian model
+    N(model_mean, model_std^2): v(x) = m' + k (x - tau m'), k = (tau s'^2 - (1 - tau)) /
+    ((1 - tau)^2 + tau^2 s'^2), with x = (1 - tau) eps + tau a. With the model equal to the actions'
+    own law it is the irreducible loss; the difference is what a wrong model costs."""
+    shape = np.broadcast_shapes(*(np.shape(x) for x in (mean, std, model_mean, model_std)))
+    m, s, m2, s2 = (np.broadcast_to(np.asarray(x, np.float64), shape).reshape(1, -1)
+                    for x in (mean, std, model_mean, model_std))
+    tau = _READER_TAUS[:, None]
+    k = (tau * s2 ** 2 - (1 - tau)) / ((1 - tau) ** 2 + tau ** 2 * s2 ** 2)
+    coef_a, coef_eps, offset = k * tau - 1, k * (1 - tau) + 1, m2 - k * tau * m2
+    return ((offset + coef_a * m) ** 2 + coef_a ** 2 * s ** 2 + coef_eps ** 2).mean(axis=0).reshape(shape)
+
+
+def label_reader_flip_gain(chunks: np.ndarray, masks: np.ndarray, labels: np.ndarray) -> dict[str, float | None]:
+    """The relative flip gain of a reader that knows each label's chunks exactly in law, moment-
+    matched per coordinate (step x action dimension), and nothing of the observation: for the
+    chunks (n, H, A) of each label with their step masks (n, H), the loss under the other label's
+    law over the loss under its own, minus 1 (../shared/probes/condition's ceiling, on real chunks).
+    A label's marginal effect on the actions bounds what flipping it can cost an actor that reads
+    it alone; None for a label without chunks or with no other label to flip to."""
+    chunks, masks, labels = np.asarray(chunks, np.float64), np.asarray(masks, bool), np.asarray(labels)
+    moments = {}
+    for label in FLIPPED:
+        rows = labels == label
+        weight = masks[rows][..., None].astype(np.float64) * np.ones_like(chunks[rows])
+        count = weight.sum(axis=0)
+        if not rows.any() or not (count > 1).any():
+            continue
+        mean = (chunks[rows] * weight).sum(axis=0) / np.maximum(count, 1)
+        var = (((chunks[rows] - mean) ** 2) * weight).sum(axis=0) / np.maximum(count - 1, 1)
+        moments[label] = (mean, np.sqrt(np.maximum(var, 1e-12)), count / rows.sum())
+    result: dict[str, float | None] = {}
+    for label, flipped in FLIPPED.items():
+        if label not in set(labels.tolist()):
+            continue
+        if label not in moments or flipped not in moments:
+            result[label] = None
+            continue
+        (m, s, share), (m2, s2, _) = moments[label], moments[flipped]
+        own = (share * gaussian_flow_loss(m, s, m, s)).sum()
+        result[label] = _rounded(float((share * gaussian_flow_loss(m, s, m2, s2)).sum() / own - 1))
+    return result
+
+
 def condition_use(losses: dict[str, np.ndarray], labels: np.ndarray, strata: np.ndarray,
-                  episodes: np.ndarray) -> dict[str, dict]:
+                  episodes: np.ndarray, reader: dict[str, dict[str, float | None]] | None = None) -> dict[str, dict]:
     """Per stratum (e.g. ``demo/Lift``) and label, from each labelled chunk's flow-matching loss
     (eq. 3, one value per chunk, same noise and time) under each condition ``losses[c]``: the mean
     loss under its own label, the flipped one and null, and ``flip_gain``, the mean increase from
@@ -169,7 +222,8 @@ def condition_use(losses: dict[str, np.ndarray], labels: np.ndarray, strata: np.
     share a state trajectory; pass each chunk's start, episode_start, where attempts share one;
     none from a single cluster) and relative to the own-label loss.
     0 means the condition is unused; a positive gain, that the actor's actions depend on it where
-    it was trained."""
+    it was trained. ``reader`` (per stratum and label, :func:`label_reader_flip_gain`) goes beside
+    each row as ``label_reader_flip_gain_relative``: the same figure for a reader of the label alone."""
     labels, strata, episodes = np.asarray(labels), np.asarray(strata), np.asarray(episodes)
     result: dict[str, dict] = {}
     for stratum in sorted(set(strata.tolist())):
@@ -186,5 +240,6 @@ def condition_use(losses: dict[str, np.ndarray], labels: np.ndarray, strata: np.
                 "loss_null": _rounded(float(losses["null"][rows].mean())),
                 "flip_gain": _rounded(gain.mean),
                 "flip_gain_se": _rounded(gain.se) if np.isfinite(gain.se) else None,
-                "flip_gain_relative": _rounded(gain.mean / float(own.mean())) if own.mean() > 0 else None}
+                "flip_gain_relative": _rounded(gain.mean / float(own.mean())) if own.mean() > 0 else None,
+                "label_reader_flip_gain_relative": (reader or {}).get(stratum, {}).get(label)}
     return result

@@ -173,9 +173,10 @@ def condition_use_table(rounds: list[RoundResults]) -> str:
                                   f"{u['flip_gain']:+.4f} ± {_maybe(u['flip_gain_se'], '.4f')} "
                                   f"({_maybe(u['flip_gain_relative'], '+.1%')})")
                 rows.append([str(r.round), stratum, label, f"{row['chunks']} ({row['episodes']})",
-                             f"{row['loss_own_label']:.3f}", gain(row), gain(base[stratum][label])])
+                             f"{row['loss_own_label']:.3f}", gain(row),
+                             _maybe(row.get("label_reader_flip_gain_relative"), "+.1%"), gain(base[stratum][label])])
     return _table(["round", "anchors", "label", "chunks (initial states)", "loss, own label",
-                   "flip gain ± s.e. (relative)", "base actor's flip gain"], rows)
+                   "flip gain ± s.e. (relative)", "a reader of the label alone", "base actor's flip gain"], rows)
 
 
 def loss_table(rounds: list[RoundResults]) -> str:

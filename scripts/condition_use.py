@@ -2,7 +2,11 @@
 
 For every labelled (positive or negative) anchor of round R's training set, the round-R actor's
 flow-matching loss (eq. 3 per chunk, the same seeded noise and flow time under all three
-conditions) under its own label, the flipped label and null. If flipping the label leaves the fit
+conditions) under its own label, the flipped label and null, beside the same figure for a reader
+of the label alone (one that knows each label's chunks in law, moment-matched, and nothing of the
+observation: the flow-matching noise keeps it at a few percent even for a label that moves the
+actions, so a small flip gain is no proof of an unused label; the conditions stage's behaviour
+shares are). If flipping the label leaves the fit
 of the actor's own training chunks unchanged, the condition carries nothing the actions depend on,
 and no test-time condition can move the policy (Table 8's gap closes). The base actor, which never
 saw a rollout label, is measured on the same chunks as the reference.
@@ -39,6 +43,11 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return "—" if value is None else f"{value:.{digits}f}"
 
 
+def _percent(value: float | None) -> str:
+    """A relative figure in percent; — where the file predates it (measured before the reader)."""
+    return "—" if value is None else f"{100 * value:.1f}%"
+
+
 def read_entries(path: Path) -> dict:
     """A `measure` file's entries, or a snapshot's: each experiment's data/r<R>/condition_use.json
     per round, as written by its actor stages."""
@@ -55,8 +64,8 @@ def read_entries(path: Path) -> dict:
 
 def table(measured: dict) -> str:
     lines = ["| experiment | actor | anchors | label | chunks (initial states) | loss, own label | flipped | null "
-             "| flip gain ± s.e. (clustered by initial state) | gain / own loss |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| flip gain ± s.e. (clustered by initial state) | gain / own loss | a reader of the label alone |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, entry in measured.items():
         for key in ("actor", "base"):
             who = f"round {entry['round']}" if key == "actor" else "base (reference)"
@@ -66,7 +75,8 @@ def table(measured: dict) -> str:
                         f"| {name} | {who} | {stratum} | {label} | {row['chunks']} ({row['episodes']}) "
                         f"| {_fmt(row['loss_own_label'])} | {_fmt(row['loss_flipped_label'])} | {_fmt(row['loss_null'])} "
                         f"| {_fmt(row['flip_gain'], 4)} ± {_fmt(row['flip_gain_se'], 4)} "
-                        f"| {_fmt(None if row['flip_gain_relative'] is None else 100 * row['flip_gain_relative'], 1)}% |")
+                        f"| {_fmt(None if row['flip_gain_relative'] is None else 100 * row['flip_gain_relative'], 1)}% "
+                        f"| {_percent(row.get('label_reader_flip_gain_relative'))} |")
     return "\n".join(lines)
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from pave_core.artifacts import Artifact, open_artifact, write_bytes_atomic
-from pave_core.diagnostics import CONDITION_USE_FILE, at_most_per_group, condition_use
+from pave_core.diagnostics import CONDITION_USE_FILE, at_most_per_group, condition_use, label_reader_flip_gain
 from pave_core.distributed import current_world
 from pave_core.features import load_features
 from pave_core.labels import LABELS_FILE, NO_ACTION, anchor_labels
@@ -93,10 +93,14 @@ def measure_condition_use(round: int, data_root: Path, draws: int = CONDITION_US
     starts = np.array([episode_start(e) for e in data.episodes[rows]])  # attempts of one start: one cluster
     result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed, "device": str(device),
               "chunks_per_stratum_and_label": chunks}
+    chunks, masks = data.chunks[rows].numpy(), data.chunk_mask[rows].numpy()
+    reader = {stratum: label_reader_flip_gain(chunks[strata == stratum], masks[strata == stratum],
+                                              conditions[rows][strata == stratum]) for stratum in set(strata.tolist())}
     for key, artifact in (("actor", actor_artifact), ("base", base)):  # one model on the device at a time
         losses = condition_losses(load_actor(artifact.path), data, load_tokenizer(artifact.path), rows, draws, seed,
                                   device=device)
-        result[key] = {"artifact": artifact.hash, "strata": condition_use(losses, conditions[rows], strata, starts)}
+        result[key] = {"artifact": artifact.hash,
+                       "strata": condition_use(losses, conditions[rows], strata, starts, reader)}
     return result
 
 

@@ -4,8 +4,9 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pave_core.diagnostics import (advantage_diagnostics, at_most_per_group, label_diagnostics, outcome_variance, roc_auc,
-                                   within_start_auc)
+from pave_core.diagnostics import (advantage_diagnostics, at_most_per_group, gaussian_flow_loss, label_diagnostics,
+                                   label_reader_flip_gain, outcome_variance, roc_auc, within_start_auc)
+
 
 
 def test_roc_auc_counts_ordered_pairs_and_half_ties():
@@ -136,3 +137,22 @@ def test_advantage_diagnostics_count_the_starts_whose_attempts_differ():
     # over all pairs the success (0.4) tops one of three failures; within start 1000000 it tops its one
     assert lift["auc_advantage_in_sample"] == pytest.approx(0.3333) and lift["auc_advantage_in_sample_within_start"] == 1.0
     assert lift["auc_advantage_cross_fit_within_start"] == 0.0
+
+
+def test_gaussian_flow_loss_of_standard_normal_actions_is_pi_over_2_and_a_shift_costs_pi_over_4_per_unit2():
+    # irreducible: E_tau[2 - (2 tau - 1)^2 / (2 tau^2 - 2 tau + 1)] = pi / 2; a model mean off by d adds
+    # d^2 E_tau[(1 - tau)^2 / (2 tau^2 - 2 tau + 1)^2] = d^2 pi / 4 (u = 2 tau - 1 in both integrals)
+    assert gaussian_flow_loss(0.0, 1.0, 0.0, 1.0) == pytest.approx(np.pi / 2, abs=1e-4)
+    assert gaussian_flow_loss(3.0, 1.0, 5.0, 1.0) - gaussian_flow_loss(3.0, 1.0, 3.0, 1.0) == pytest.approx(np.pi, abs=1e-4)
+
+
+def test_a_reader_of_the_label_alone_scores_the_shift_between_the_labels_laws():
+    # each label's chunks: mean +-0.5, sample std 1 (two values 1/sqrt 2 either side): flipping costs
+    # (pi/2 + 1 * pi/4) / (pi/2) - 1 = 0.5 of the own-label loss
+    half = 1 / np.sqrt(2)
+    chunks = np.array([0.5 - half, 0.5 + half, -0.5 - half, -0.5 + half]).reshape(4, 1, 1)
+    labels = np.array(["positive", "positive", "negative", "negative"])
+    assert label_reader_flip_gain(chunks, np.ones((4, 1), bool), labels) == {"positive": 0.5, "negative": 0.5}
+    assert label_reader_flip_gain(chunks[:2], np.ones((2, 1), bool), labels[:2]) == {"positive": None}
+    masked = np.concatenate([chunks, np.full((4, 1, 1), 99.0)], axis=1)  # a step no chunk trains
+    assert label_reader_flip_gain(masked, np.array([[True, False]] * 4), labels)["positive"] == 0.5

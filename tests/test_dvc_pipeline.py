@@ -208,6 +208,8 @@ def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tm
     use = json.loads((work / "data/r2/condition_use.json").read_text())  # the round-2 actor stage wrote it
     assert use["actor"]["artifact"] == hashlib.sha256((work / "data/r2/actor/ARTIFACT.json").read_bytes()).hexdigest()
     assert use["actor"]["strata"] and f"| 2 | {next(iter(sorted(use['actor']['strata'])))} |" in report
+    rows = [row for by_label in use["actor"]["strata"].values() for row in by_label.values()]
+    assert all("label_reader_flip_gain_relative" in row for row in rows)  # each flip gain beside its reader's
     blind = json.loads((work / "data/blind/metrics.json").read_text())
     assert f"| blind control | " in report and f"`{blind['artifact'][:12]}` |" in report
     manifest = (work / "data/demo/manifest.parquet").read_bytes()

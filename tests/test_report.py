@@ -60,20 +60,23 @@ def test_diagnostics_and_conditions_tables():
     assert table.splitlines()[2] == "| 1 | 75.0 | 50.0 | 25.0 | +25.0 ± 16.4 | +50.0 ± 18.9 | 2 |"
 
 
-def _use(own: float, gain: float | None, se: float | None) -> dict:
+def _use(own: float, gain: float | None, se: float | None, reader: float | None = None) -> dict:
     return {"chunks": 6, "episodes": 3, "loss_own_label": own, "loss_flipped_label": None if gain is None else own + gain,
-            "loss_null": own, "flip_gain": gain, "flip_gain_se": se, "flip_gain_relative": None if gain is None else gain / own}
+            "loss_null": own, "flip_gain": gain, "flip_gain_se": se, "flip_gain_relative": None if gain is None else gain / own,
+            "label_reader_flip_gain_relative": reader}
 
 
-CONDITION_USE = {"actor": {"strata": {"pool/Lift": {"negative": _use(2.0, 0.1, 0.02), "positive": _use(0.5, -0.01, 0.005)}}},
+CONDITION_USE = {"actor": {"strata": {"pool/Lift": {"negative": _use(2.0, 0.1, 0.02, 0.019),
+                                                    "positive": _use(0.5, -0.01, 0.005)}}},
                  "base": {"strata": {"pool/Lift": {"negative": _use(8.0, 0.0, 0.01), "positive": _use(4.0, 0.04, None)}}}}
 
 
 def test_condition_use_table_sets_each_flip_gain_beside_the_base_actors():
     lines = condition_use_table([_round(0, 0.5, 0.5), RoundResults(1, {}, {}, pl.DataFrame(), {},
                                                                  condition_use=CONDITION_USE)]).splitlines()
-    assert lines[2:] == ["| 1 | pool/Lift | negative | 6 (3) | 2.000 | +0.1000 ± 0.0200 (+5.0%) | +0.0000 ± 0.0100 (+0.0%) |",
-                         "| 1 | pool/Lift | positive | 6 (3) | 0.500 | -0.0100 ± 0.0050 (-2.0%) | +0.0400 ± — (+1.0%) |"]
+    assert lines[2:] == [
+        "| 1 | pool/Lift | negative | 6 (3) | 2.000 | +0.1000 ± 0.0200 (+5.0%) | +1.9% | +0.0000 ± 0.0100 (+0.0%) |",
+        "| 1 | pool/Lift | positive | 6 (3) | 0.500 | -0.0100 ± 0.0050 (-2.0%) | — | +0.0400 ± — (+1.0%) |"]
 
 
 def test_report_has_every_section_and_weighted_calibration_error():
