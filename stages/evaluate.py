@@ -94,7 +94,8 @@ def write_gifs(dest: Path, evaluation: Artifact, per_task: int, round: int, chas
     if existing_output(dest, chash, [evaluation]) is not None:
         return
     manifest = read_manifest(evaluation, split).sort("episode_id")
-    chosen = manifest.group_by("task", maintain_order=True).head(per_task)
+    # not group_by().head(): at 0 it returns one row of nulls per task (polars 2.2)
+    chosen = manifest.filter(pl.int_range(pl.len()).over("task") < per_task)
     with ArtifactWriter(dest, kind="media", stage="evaluate", round=round, config_hash=chash,
                         inputs=[evaluation]) as tmp:
         for row in chosen.iter_rows(named=True):
