@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import polars as pl
 import pytest
 import yaml
 
@@ -232,3 +233,45 @@ def test_smoke_repro_then_lowering_rounds_reruns_only_the_report_then_nothing(tm
                              env=env, capture_output=True, text=True, timeout=300)
     assert "3 rounds" in planned.stdout and "actor@3" in planned.stdout, planned.stdout + planned.stderr
     assert "collect_demo" not in planned.stdout  # the base is up to date there
+
+
+# the choices profile at the smoke's sizes: two states shown with every strategy, so the oracle-
+# strategy labels have direct and other chunks; rollouts from the untrained actor read as "other"
+CHOICES_AT_SMOKE_SIZE = ("collect_demo.episodes_per_task=2", "collect_demo.workers=1", "actor.steps=10",
+                         "actor.batch_size=16", "actor.log_every=5", "evolve.steps=10", "collect_rollouts.episodes_per_task=3",
+                         "collect_rollouts.workers=1", "critic.steps=5", "critic.batch_size=32", "critic.cross_fit_folds=2",
+                         "critic.workers=1", "evaluate.episodes_per_task=1", "evaluate.workers=1", "evaluate.gifs_per_task=0",
+                         "conditions.episodes_per_task=1", "relabel.mode=oracle_strategy", "evaluate.guidance=2.0")
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+def test_the_choices_profile_runs_at_the_smoke_size_and_reports_behaviour(tmp_path):
+    work = tmp_path / "choices"
+    subprocess.run(["pave-stage", "params", "--profile", "choices", "--out", str(work / "params.yaml"),
+                    *CHOICES_AT_SMOKE_SIZE], cwd=ROOT, check=True, capture_output=True)
+    params = parse_params(yaml.safe_load((work / "params.yaml").read_text()))
+    assert params.collect_demo.strategies == ["direct", "detour", "hasty"] and params.sim.tasks == ["Lift"]
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MUJOCO_GL": "egl", "PYTHONPATH": str(work)}
+    shutil.copy(ROOT / "dvc.yaml", work / "dvc.yaml")
+    for package in ("pave_core", "stages"):  # as scripts/workspace.sh does: DVC hashes the code that runs
+        shutil.copytree(ROOT / package, work / package, ignore=shutil.ignore_patterns("__pycache__"))
+    subprocess.run(["dvc", "init", "-q", "--no-scm"], cwd=work, check=True, env=env)
+    # conditions@1 and what it needs: demos, base actor, one round; no blind control, robustness or report
+    run = subprocess.run(["dvc", "repro", "conditions@1"], cwd=work, env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert run.returncode == 0, run.stdout + run.stderr
+    manifest = pl.read_parquet(work / "data/demo/manifest.parquet")
+    assert sorted(manifest["strategy"].to_list()) == ["detour"] * 2 + ["direct"] * 2 + ["hasty"] * 2
+    assert (manifest["behaviour"] == manifest["strategy"]).all()  # the classifier names the experts' episodes
+    labels = pl.read_parquet(work / "data/r1/labels/labels.parquet")
+    demo_labels = labels.filter(pl.col("source") == "expert").join(
+        manifest.select("episode_id", "strategy"), on="episode_id")
+    assert set(demo_labels.filter(pl.col("strategy") == "direct")["label"]) == {"positive"}
+    assert set(demo_labels.filter(pl.col("strategy") != "direct")["label"]) == {"negative"}
+    conditions = json.loads((work / "data/r1/conditions.json").read_text())
+    assert conditions["guidance"] == 2.0
+    for condition in ("positive", "null", "negative"):
+        measured = conditions["conditions"][condition]
+        assert sum(measured["behaviour_share"]["Lift"].values()) == pytest.approx(1.0)
+        assert "Lift" in measured["mean_steps_to_success"]
