@@ -1,0 +1,183 @@
+"""The choices regime's figures (conf/profile/choices.yaml): what each policy *does*, from the
+workspaces that ran it (`scripts/workspace.sh choices DIR ...`).
+
+The right answer is known beforehand there: under "positive" a round's actor should follow the
+direct strategy (fast, reliable), under "negative" detour or hasty. Every evaluation episode is
+classified (pave_core/sim/behaviour.py), so these tables read the condition by behaviour: per arm,
+success within the horizon, mean steps to success and each strategy's share; the base actor's mix
+beside the demonstrations' (the base should reproduce it within 15 points); and the labels' quality
+(the share of each strategy's rollout chunks labelled positive, the AUC of the chunk advantage
+against "this chunk is direct").
+
+    python scripts/choices.py snapshot --workspace data/choices --name oracle-strategy --into docs/data/choices-dev.json
+    python scripts/choices.py table --from docs/data/choices-dev.json --write docs/results.md --block choices-dev
+
+A snapshot entry keeps each evaluated episode's (success, length, behaviour) by initial state, so the
+table pairs conditions and seeds on the same states: differences carry a standard error clustered by
+seed (pave_core/stats.py). Entries of one name and split with different seeds pool into one row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import polars as pl
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from pave_core.sim.behaviour import BEHAVIOURS  # noqa: E402
+from pave_core.stats import paired_difference  # noqa: E402
+
+from docblocks import write_block  # noqa: E402  (scripts/ is on the path when run as a script)
+
+CONDITIONS = ("positive", "null", "negative")
+MANIFEST = "manifest.parquet"
+
+
+def _episodes(manifest: Path) -> dict[str, list]:
+    """init_state_id -> [success, length, behaviour] of one evaluation (one task: the profile's Lift)."""
+    frame = pl.read_parquet(manifest, columns=["task", "init_state_id", "outcome", "length", "behaviour"])
+    if frame["task"].n_unique() != 1:
+        raise SystemExit(f"{manifest}: the choices tables read one task, found {frame['task'].unique().to_list()}")
+    return {str(row["init_state_id"]): [int(row["outcome"] == "success"), row["length"], row["behaviour"]]
+            for row in frame.iter_rows(named=True)}
+
+
+def _mix(manifest: Path, column: str) -> dict[str, dict[str, float]]:
+    """Each value of ``column`` (strategy or behaviour): its share of the episodes and its success."""
+    frame = pl.read_parquet(manifest, columns=[column, "outcome"])
+    return {row[column]: {"share": round(row["n"] / frame.height, 4), "success": round(row["won"], 4)}
+            for row in frame.group_by(column).agg(n=pl.len(), won=(pl.col("outcome") == "success").mean())
+            .sort(column).iter_rows(named=True)}
+
+
+def snapshot(workspace: Path) -> dict:
+    params = yaml.safe_load((workspace / "params.yaml").read_text())
+    data = workspace / "data"
+    evaluate = params["evaluate"]
+    arms = {"base": _episodes(data / "r0" / "eval" / MANIFEST)}
+    for condition in CONDITIONS:
+        path = data / "r1" / "conditions" / condition / MANIFEST
+        if not path.is_file() and condition == evaluate["condition"]:
+            path = data / "r1" / "eval" / MANIFEST  # the conditions stage reuses evaluate's run of its condition
+        arms[condition] = _episodes(path)
+    diagnostics = json.loads((data / "r1" / "diagnostics.json").read_text())
+    task = params["sim"]["tasks"][0]
+    measured = diagnostics["tasks"][task]
+    return {"seed": params["actor"]["seed"], "split": evaluate["split"], "guidance": evaluate["guidance"],
+            "relabel": {k: params["relabel"][k] for k in ("mode", "demo_label")}, "task": task,
+            "demos": _mix(data / "demo" / MANIFEST, "strategy"),
+            "rollouts": _mix(data / "r1" / "rollouts" / MANIFEST, "behaviour"),
+            "labels": {key: measured.get(key) for key in ("positive_share_by_behaviour", "auc_advantage_in_sample_direct",
+                                                           "auc_advantage_cross_fit_direct")},
+            "arms": arms}
+
+
+def _pct(value: float | None) -> str:
+    return "—" if value is None else f"{100 * value:.1f}"
+
+
+def _grouped(entries: dict) -> dict[tuple[str, str, float], dict[int, dict]]:
+    """(name, split, guidance) -> seed -> entry."""
+    groups: dict[tuple[str, str, float], dict[int, dict]] = {}
+    for key, entry in entries.items():
+        name = key.rsplit("@s", 1)[0]
+        groups.setdefault((name, entry["split"], entry["guidance"]), {})[entry["seed"]] = entry
+    return groups
+
+
+def _pooled(by_seed: dict[int, dict], arm: str) -> dict[tuple[int, str], list]:
+    return {(seed, state): episode for seed, entry in by_seed.items() for state, episode in entry["arms"][arm].items()}
+
+
+def _difference(a: dict, b: dict, value) -> str:
+    d = paired_difference({k: value(v) for k, v in a.items()}, {k: value(v) for k, v in b.items()},
+                          {k: k[0] for k in a})
+    se = "—" if d.se != d.se else f"{100 * d.se:.1f}"
+    return f"{100 * d.mean:+.1f} ± {se}"
+
+
+def behaviour_table(entries: dict) -> str:
+    lines = ["| run (split, w) | seeds | arm | episodes | success % | mean steps to success | "
+             + " | ".join(f"{b} %" for b in BEHAVIOURS) + " |", "|---" * (6 + len(BEHAVIOURS)) + "|"]
+    for (name, split, guidance), by_seed in sorted(_grouped(entries).items()):
+        seeds = ", ".join(map(str, sorted(by_seed)))
+        demos = [e["demos"] for e in by_seed.values()][0]
+        lines.append(f"| {name} ({split}, {guidance:g}) | {seeds} | demonstrations (by strategy) | — | "
+                     f"{_pct(sum(v['share'] * v['success'] for v in demos.values()))} | — | "
+                     + " | ".join(_pct(demos.get(b, {}).get("share", 0.0)) for b in BEHAVIOURS) + " |")
+        rollouts = [e["rollouts"] for e in by_seed.values()]
+        lines.append(f"| | | base actor's round-1 rollouts (evolution states) | — | "
+                     f"{_pct(sum(sum(v['share'] * v['success'] for v in r.values()) for r in rollouts) / len(rollouts))}"
+                     " | — | " + " | ".join(_pct(sum(r.get(b, {}).get("share", 0.0) for r in rollouts) / len(rollouts))
+                                          for b in BEHAVIOURS) + " |")
+        for arm in ("base", *CONDITIONS):
+            episodes = list(_pooled(by_seed, arm).values())
+            won = [length for success, length, _ in episodes if success]
+            label = "base actor" if arm == "base" else f"round 1, {arm}"
+            lines.append(f"| | | {label} | {len(episodes)} | {_pct(sum(e[0] for e in episodes) / len(episodes))} | "
+                         f"{sum(won) / len(won):.1f} | " if won else f"| | | {label} | {len(episodes)} | 0.0 | — | ")
+            lines[-1] += " | ".join(_pct(sum(e[2] == b for e in episodes) / len(episodes)) for b in BEHAVIOURS) + " |"
+        positive, negative, base = (_pooled(by_seed, arm) for arm in ("positive", "negative", "base"))
+        lines.append(f"| | | positive − negative (paired, s.e. by seed) | {len(positive)} | "
+                     f"{_difference(positive, negative, lambda e: e[0])} | — | "
+                     f"{_difference(positive, negative, lambda e: e[2] == 'direct')} | | | |")
+        lines.append(f"| | | positive − base actor | {len(positive)} | {_difference(positive, base, lambda e: e[0])} | — | "
+                     f"{_difference(positive, base, lambda e: e[2] == 'direct')} | | | |")
+    return "\n".join(lines)
+
+
+def labels_table(entries: dict) -> str:
+    lines = ["| run | seed | relabel | demos | rollout chunks labelled positive: direct / detour / hasty / other | "
+             "AUC of A vs direct, in-sample / cross-fitted |", "|---|---|---|---|---|---|"]
+    for key, entry in sorted(entries.items()):
+        shares = entry["labels"]["positive_share_by_behaviour"] or {}
+        cells = " / ".join("—" if b not in shares else f"{_pct(shares[b]['positive_share'])}% of {shares[b]['chunks']}"
+                           for b in BEHAVIOURS)
+        auc = entry["labels"]
+        fmt = lambda v: "—" if v is None else f"{v:.3f}"  # noqa: E731
+        lines.append(f"| {key} | {entry['seed']} | {entry['relabel']['mode']} | {entry['relabel']['demo_label'] or 'mode'} "
+                     f"| {cells} | {fmt(auc['auc_advantage_in_sample_direct'])} / {fmt(auc['auc_advantage_cross_fit_direct'])} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("snapshot", help="add one workspace's round 1 to a JSON file of entries")
+    s.add_argument("--workspace", type=Path, required=True)
+    s.add_argument("--name", required=True, help="the arm's name; entries of one name and split pool over seeds")
+    s.add_argument("--into", type=Path, required=True)
+    t = sub.add_parser("table", help="the behaviour and label tables of JSON files of entries")
+    t.add_argument("--from", dest="sources", type=Path, nargs="+", required=True)
+    t.add_argument("--write", type=Path)
+    t.add_argument("--block")
+    args = parser.parse_args(argv)
+    if args.command == "snapshot":
+        entries = json.loads(args.into.read_text()) if args.into.is_file() else {}
+        entry = snapshot(args.workspace)
+        entries[f"{args.name}@s{entry['seed']}"] = entry
+        args.into.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.into.with_suffix(".tmp")
+        tmp.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
+        tmp.replace(args.into)
+        return 0
+    entries = {key: entry for source in args.sources for key, entry in json.loads(source.read_text()).items()}
+    body = behaviour_table(entries) + "\n\nLabels of round 1 (rollout chunks the critic or the oracle ranked):\n\n" \
+        + labels_table(entries)
+    if args.write is None:
+        print(body)
+        return 0
+    if not args.block:
+        parser.error("--write needs --block")
+    write_block(args.write, args.block, ["python", "scripts/choices.py", "table", "--from", *map(str, args.sources),
+                                         "--write", str(args.write), "--block", args.block], body)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,39 @@
+"""scripts/choices.py: the choices regime's behaviour table pools seeds on paired states."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+spec = importlib.util.spec_from_file_location("choices", ROOT / "scripts" / "choices.py")
+choices = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(choices)
+
+
+def _entry(seed: int, positive: list, negative: list) -> dict:
+    mix = {"direct": {"share": 0.5, "success": 1.0}, "hasty": {"share": 0.5, "success": 0.5}}
+    base = {"0": [1, 40, "direct"], "1": [0, 120, "hasty"]}
+    return {"seed": seed, "split": "dev", "guidance": 1.0, "relabel": {"mode": "oracle_strategy", "demo_label": None},
+            "task": "Lift", "demos": mix, "rollouts": mix,
+            "labels": {"positive_share_by_behaviour": {"direct": {"chunks": 10, "positive_share": 0.9}},
+                       "auc_advantage_in_sample_direct": 0.95, "auc_advantage_cross_fit_direct": None},
+            "arms": {"base": base, "positive": dict(zip("01", positive)), "null": base,
+                     "negative": dict(zip("01", negative))}}
+
+
+def test_the_table_pools_seeds_and_pairs_conditions_on_states():
+    direct, slow, failed = [1, 30, "direct"], [1, 70, "detour"], [0, 120, "hasty"]
+    entries = {"oracle@s0": _entry(0, [direct, direct], [slow, failed]),
+               "oracle@s1": _entry(1, [direct, slow], [failed, failed])}
+    lines = choices.behaviour_table(entries).splitlines()
+    assert lines[2] == "| oracle (dev, 1) | 0, 1 | demonstrations (by strategy) | — | 75.0 | — | 50.0 | 0.0 | 50.0 | 0.0 |"
+    # positive: 4 episodes, all successful, 3 direct (30 steps) and 1 detour (70): mean 40 steps
+    assert "| | | round 1, positive | 4 | 100.0 | 40.0 | 75.0 | 25.0 | 0.0 | 0.0 |" in lines
+    assert "| | | round 1, negative | 4 | 25.0 | 70.0 | 0.0 | 25.0 | 75.0 | 0.0 |" in lines
+    # success differences by (seed, state): 0, 1 | 1, 1 -> +75; direct: 1, 1 | 1, 0 -> +75; clustered by seed
+    difference = next(line for line in lines if line.startswith("| | | positive − negative"))
+    assert difference.startswith("| | | positive − negative (paired, s.e. by seed) | 4 | +75.0 ± ")
+    assert " | — | +75.0 ± " in difference
+    labels = choices.labels_table(entries).splitlines()
+    assert labels[2] == ("| oracle@s0 | 0 | oracle_strategy | mode | 90.0% of 10 / — / — / — | 0.950 / — |")
