@@ -59,12 +59,12 @@ def snapshot(workspace: Path) -> dict:
     params = yaml.safe_load((workspace / "params.yaml").read_text())
     data = workspace / "data"
     evaluate = params["evaluate"]
-    arms = {"base": _episodes(data / "r0" / "eval" / MANIFEST)}
+    # round 1 under evaluate's condition, and under the others where the conditions stage ran (a
+    # control such as unlabelled BC is evaluated under null alone)
+    arms = {"base": _episodes(data / "r0" / "eval" / MANIFEST), evaluate["condition"]: _episodes(data / "r1" / "eval" / MANIFEST)}
     for condition in CONDITIONS:
-        path = data / "r1" / "conditions" / condition / MANIFEST
-        if not path.is_file() and condition == evaluate["condition"]:
-            path = data / "r1" / "eval" / MANIFEST  # the conditions stage reuses evaluate's run of its condition
-        arms[condition] = _episodes(path)
+        if (data / "r1" / "conditions" / condition / MANIFEST).is_file():
+            arms[condition] = _episodes(data / "r1" / "conditions" / condition / MANIFEST)
     diagnostics = json.loads((data / "r1" / "diagnostics.json").read_text())
     task = params["sim"]["tasks"][0]
     measured = diagnostics["tasks"][task]
@@ -115,33 +115,63 @@ def behaviour_table(entries: dict) -> str:
                      f"{_pct(sum(sum(v['share'] * v['success'] for v in r.values()) for r in rollouts) / len(rollouts))}"
                      " | — | " + " | ".join(_pct(sum(r.get(b, {}).get("share", 0.0) for r in rollouts) / len(rollouts))
                                           for b in BEHAVIOURS) + " |")
-        for arm in ("base", *CONDITIONS):
+        arms = [arm for arm in ("base", *CONDITIONS) if all(arm in entry["arms"] for entry in by_seed.values())]
+        for arm in arms:
             episodes = list(_pooled(by_seed, arm).values())
             won = [length for success, length, _ in episodes if success]
             label = "base actor" if arm == "base" else f"round 1, {arm}"
             lines.append(f"| | | {label} | {len(episodes)} | {_pct(sum(e[0] for e in episodes) / len(episodes))} | "
                          f"{sum(won) / len(won):.1f} | " if won else f"| | | {label} | {len(episodes)} | 0.0 | — | ")
             lines[-1] += " | ".join(_pct(sum(e[2] == b for e in episodes) / len(episodes)) for b in BEHAVIOURS) + " |"
-        positive, negative, base = (_pooled(by_seed, arm) for arm in ("positive", "negative", "base"))
-        lines.append(f"| | | positive − negative (paired, s.e. by seed) | {len(positive)} | "
-                     f"{_difference(positive, negative, lambda e: e[0])} | — | "
-                     f"{_difference(positive, negative, lambda e: e[2] == 'direct')} | | | |")
-        lines.append(f"| | | positive − base actor | {len(positive)} | {_difference(positive, base, lambda e: e[0])} | — | "
-                     f"{_difference(positive, base, lambda e: e[2] == 'direct')} | | | |")
+        for a, b in (("positive", "negative"), (arms[1], "base")):
+            if a not in arms or b not in arms:
+                continue
+            first, second = _pooled(by_seed, a), _pooled(by_seed, b)
+            lines.append(f"| | | {a} − {'base actor' if b == 'base' else b} (paired, s.e. by seed) | {len(first)} | "
+                         f"{_difference(first, second, lambda e: e[0])} | — | "
+                         f"{_difference(first, second, lambda e: e[2] == 'direct')} | | | |")
+    return "\n".join(lines)
+
+
+def comparison_table(entries: dict, comparisons: list[tuple[str, str]]) -> str:
+    """Each "NAME:ARM" pair of runs of one split, paired on (seed, state): the success difference,
+    the direct share's and the steps to success over the states where both succeeded."""
+    groups = {(name, split): by_seed for (name, split, _), by_seed in _grouped(entries).items()}
+    lines = ["| comparison (split) | pairs | success, points ± s.e. | direct share, points ± s.e. | "
+             "steps to success where both succeed: pairs, difference ± s.e. |", "|---|---|---|---|---|"]
+    for first, second in comparisons:
+        (a_name, a_arm), (b_name, b_arm) = first.split(":"), second.split(":")
+        for split in sorted({split for name, split in groups if name == a_name}):
+            if (b_name, split) not in groups:
+                continue
+            a, b = _pooled(groups[a_name, split], a_arm), _pooled(groups[b_name, split], b_arm)
+            shared = set(a) & set(b)
+            a, b = {k: a[k] for k in shared}, {k: b[k] for k in shared}
+            both = {k for k in shared if a[k][0] and b[k][0]}
+            steps = paired_difference({k: a[k][1] for k in both}, {k: b[k][1] for k in both}, {k: k[0] for k in both}) \
+                if both else None
+            steps_cell = "—" if steps is None else \
+                f"{steps.pairs}, {steps.mean:+.1f} ± {'—' if steps.se != steps.se else f'{steps.se:.1f}'}"
+            lines.append(f"| {first} − {second} ({split}) | {len(shared)} | {_difference(a, b, lambda e: e[0])} | "
+                         f"{_difference(a, b, lambda e: e[2] == 'direct')} | {steps_cell} |")
     return "\n".join(lines)
 
 
 def labels_table(entries: dict) -> str:
-    lines = ["| run | seed | relabel | demos | rollout chunks labelled positive: direct / detour / hasty / other | "
-             "AUC of A vs direct, in-sample / cross-fitted |", "|---|---|---|---|---|---|"]
+    lines = ["| run | seed | relabel | demos | round-1 rollouts, direct / detour / hasty / other: % of episodes "
+             "(% successful) | rollout chunks labelled positive, direct / detour / hasty / other | "
+             "AUC of A vs direct, in-sample / cross-fitted |", "|---|---|---|---|---|---|---|"]
     for key, entry in sorted(entries.items()):
         shares = entry["labels"]["positive_share_by_behaviour"] or {}
         cells = " / ".join("—" if b not in shares else f"{_pct(shares[b]['positive_share'])}% of {shares[b]['chunks']}"
                            for b in BEHAVIOURS)
         auc = entry["labels"]
         fmt = lambda v: "—" if v is None else f"{v:.3f}"  # noqa: E731
+        rollouts = " / ".join("—" if b not in entry["rollouts"] else
+                              f"{_pct(entry['rollouts'][b]['share'])} ({_pct(entry['rollouts'][b]['success'])})"
+                              for b in BEHAVIOURS)
         lines.append(f"| {key} | {entry['seed']} | {entry['relabel']['mode']} | {entry['relabel']['demo_label'] or 'mode'} "
-                     f"| {cells} | {fmt(auc['auc_advantage_in_sample_direct'])} / {fmt(auc['auc_advantage_cross_fit_direct'])} |")
+                     f"| {rollouts} | {cells} | {fmt(auc['auc_advantage_in_sample_direct'])} / {fmt(auc['auc_advantage_cross_fit_direct'])} |")
     return "\n".join(lines)
 
 
@@ -154,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--into", type=Path, required=True)
     t = sub.add_parser("table", help="the behaviour and label tables of JSON files of entries")
     t.add_argument("--from", dest="sources", type=Path, nargs="+", required=True)
+    t.add_argument("--compare", nargs=2, action="append", default=[], metavar=("NAME:ARM", "NAME:ARM"),
+                   help="a paired comparison of two runs' arms (base, positive, null, negative), e.g. "
+                        "full:positive unlabelled-bc:null")
     t.add_argument("--write", type=Path)
     t.add_argument("--block")
     args = parser.parse_args(argv)
@@ -169,13 +202,17 @@ def main(argv: list[str] | None = None) -> int:
     entries = {key: entry for source in args.sources for key, entry in json.loads(source.read_text()).items()}
     body = behaviour_table(entries) + "\n\nLabels of round 1 (rollout chunks the critic or the oracle ranked):\n\n" \
         + labels_table(entries)
+    if args.compare:
+        body += "\n\nRuns against each other, paired on (seed, state), s.e. clustered by seed:\n\n" \
+            + comparison_table(entries, [tuple(pair) for pair in args.compare])
     if args.write is None:
         print(body)
         return 0
     if not args.block:
         parser.error("--write needs --block")
+    compare = [word for pair in args.compare for word in ("--compare", *pair)]
     write_block(args.write, args.block, ["python", "scripts/choices.py", "table", "--from", *map(str, args.sources),
-                                         "--write", str(args.write), "--block", args.block], body)
+                                         *compare, "--write", str(args.write), "--block", args.block], body)
     return 0
 
 

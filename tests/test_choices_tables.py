@@ -36,4 +36,15 @@ def test_the_table_pools_seeds_and_pairs_conditions_on_states():
     assert difference.startswith("| | | positive − negative (paired, s.e. by seed) | 4 | +75.0 ± ")
     assert " | — | +75.0 ± " in difference
     labels = choices.labels_table(entries).splitlines()
-    assert labels[2] == ("| oracle@s0 | 0 | oracle_strategy | mode | 90.0% of 10 / — / — / — | 0.950 / — |")
+    assert labels[2] == ("| oracle@s0 | 0 | oracle_strategy | mode | 50.0 (100.0) / — / 50.0 (50.0) / — "
+                         "| 90.0% of 10 / — / — / — | 0.950 / — |")
+
+
+def test_two_runs_compare_on_shared_states_and_steps_where_both_succeed():
+    direct, slow, failed = [1, 30, "direct"], [1, 70, "detour"], [0, 120, "hasty"]
+    entries = {"pave@s0": _entry(0, [direct, direct], [failed, failed]),
+               "bc@s0": _entry(0, [slow, failed], [failed, failed])}
+    rows = choices.comparison_table(entries, [("pave:positive", "bc:positive")]).splitlines()
+    # success 1-1, 1-0 -> +50; direct 1-0, 1-0 -> +100; steps on state 0 only: 30 - 70
+    assert rows[2].startswith("| pave:positive − bc:positive (dev) | 2 | +50.0 ± ")
+    assert "| +100.0 ± " in rows[2] and rows[2].endswith("| 1, -40.0 ± — |")
