@@ -14,7 +14,7 @@ against "this chunk is direct").
 
 A snapshot entry keeps each evaluated episode's (success, length, behaviour) by initial state, so the
 table pairs conditions and seeds on the same states: differences carry a standard error clustered by
-seed (pave_core/stats.py). Entries of one name and split with different seeds pool into one row.
+seed (pave_core/stats.py), or paired by state where one seed ran. Entries of one name and split with different seeds pool into one row.
 """
 
 from __future__ import annotations
@@ -94,9 +94,14 @@ def _pooled(by_seed: dict[int, dict], arm: str) -> dict[tuple[int, str], list]:
     return {(seed, state): episode for seed, entry in by_seed.items() for state, episode in entry["arms"][arm].items()}
 
 
+def _clusters(keys) -> dict | None:
+    """Seeds as clusters; from one seed, every state its own (the states-paired error)."""
+    seeds = {k: k[0] for k in keys}
+    return seeds if len(set(seeds.values())) > 1 else None
+
+
 def _difference(a: dict, b: dict, value) -> str:
-    d = paired_difference({k: value(v) for k, v in a.items()}, {k: value(v) for k, v in b.items()},
-                          {k: k[0] for k in a})
+    d = paired_difference({k: value(v) for k, v in a.items()}, {k: value(v) for k, v in b.items()}, _clusters(a))
     se = "—" if d.se != d.se else f"{100 * d.se:.1f}"
     return f"{100 * d.mean:+.1f} ± {se}"
 
@@ -127,7 +132,7 @@ def behaviour_table(entries: dict) -> str:
             if a not in arms or b not in arms:
                 continue
             first, second = _pooled(by_seed, a), _pooled(by_seed, b)
-            lines.append(f"| | | {a} − {'base actor' if b == 'base' else b} (paired, s.e. by seed) | {len(first)} | "
+            lines.append(f"| | | {a} − {'base actor' if b == 'base' else b} (paired by state) | {len(first)} | "
                          f"{_difference(first, second, lambda e: e[0])} | — | "
                          f"{_difference(first, second, lambda e: e[2] == 'direct')} | | | |")
     return "\n".join(lines)
@@ -148,7 +153,7 @@ def comparison_table(entries: dict, comparisons: list[tuple[str, str]]) -> str:
             shared = set(a) & set(b)
             a, b = {k: a[k] for k in shared}, {k: b[k] for k in shared}
             both = {k for k in shared if a[k][0] and b[k][0]}
-            steps = paired_difference({k: a[k][1] for k in both}, {k: b[k][1] for k in both}, {k: k[0] for k in both}) \
+            steps = paired_difference({k: a[k][1] for k in both}, {k: b[k][1] for k in both}, _clusters(both)) \
                 if both else None
             steps_cell = "—" if steps is None else \
                 f"{steps.pairs}, {steps.mean:+.1f} ± {'—' if steps.se != steps.se else f'{steps.se:.1f}'}"
@@ -203,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     body = behaviour_table(entries) + "\n\nLabels of round 1 (rollout chunks the critic or the oracle ranked):\n\n" \
         + labels_table(entries)
     if args.compare:
-        body += "\n\nRuns against each other, paired on (seed, state), s.e. clustered by seed:\n\n" \
+        body += "\n\nRuns against each other, paired on (seed, state):\n\n" \
             + comparison_table(entries, [tuple(pair) for pair in args.compare])
     if args.write is None:
         print(body)

@@ -33,7 +33,7 @@ def test_the_table_pools_seeds_and_pairs_conditions_on_states():
     assert "| | | round 1, negative | 4 | 25.0 | 70.0 | 0.0 | 25.0 | 75.0 | 0.0 |" in lines
     # success differences by (seed, state): 0, 1 | 1, 1 -> +75; direct: 1, 1 | 1, 0 -> +75; clustered by seed
     difference = next(line for line in lines if line.startswith("| | | positive − negative"))
-    assert difference.startswith("| | | positive − negative (paired, s.e. by seed) | 4 | +75.0 ± ")
+    assert difference.startswith("| | | positive − negative (paired by state) | 4 | +75.0 ± ")
     assert " | — | +75.0 ± " in difference
     labels = choices.labels_table(entries).splitlines()
     assert labels[2] == ("| oracle@s0 | 0 | oracle_strategy | mode | 50.0 (100.0) / — / 50.0 (50.0) / — "
@@ -48,3 +48,5 @@ def test_two_runs_compare_on_shared_states_and_steps_where_both_succeed():
     # success 1-1, 1-0 -> +50; direct 1-0, 1-0 -> +100; steps on state 0 only: 30 - 70
     assert rows[2].startswith("| pave:positive − bc:positive (dev) | 2 | +50.0 ± ")
     assert "| +100.0 ± " in rows[2] and rows[2].endswith("| 1, -40.0 ± — |")
+    # one seed: the states-paired error, sqrt(sum (d - mean)^2 / (n (n - 1))) of (0, 100) -> 50
+    assert rows[2].startswith("| pave:positive − bc:positive (dev) | 2 | +50.0 ± 50.0 |")
