@@ -62,8 +62,10 @@ def snapshot(workspace: Path) -> dict:
     # round 1 under evaluate's condition, and under the others where the conditions stage ran (a
     # control such as unlabelled BC is evaluated under null alone)
     arms = {"base": _episodes(data / "r0" / "eval" / MANIFEST), evaluate["condition"]: _episodes(data / "r1" / "eval" / MANIFEST)}
-    for condition in CONDITIONS:
-        if (data / "r1" / "conditions" / condition / MANIFEST).is_file():
+    summary = data / "r1" / "conditions.json"
+    ran_alike = summary.is_file() and json.loads(summary.read_text()).get("guidance") == evaluate["guidance"]
+    for condition in CONDITIONS:  # only a conditions run under the evaluation's guidance
+        if ran_alike and (data / "r1" / "conditions" / condition / MANIFEST).is_file():
             arms[condition] = _episodes(data / "r1" / "conditions" / condition / MANIFEST)
     diagnostics = json.loads((data / "r1" / "diagnostics.json").read_text())
     task = params["sim"]["tasks"][0]
