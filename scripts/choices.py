@@ -110,18 +110,19 @@ def _difference(a: dict, b: dict, value) -> str:
 
 def behaviour_table(entries: dict) -> str:
     lines = ["| run (split, w) | seeds | arm | episodes | success % | mean steps to success | "
-             + " | ".join(f"{b} %" for b in BEHAVIOURS) + " |", "|---" * (6 + len(BEHAVIOURS)) + "|"]
+             + " | ".join(f"{b} %" for b in BEHAVIOURS) + " | success % / direct % per seed |",
+             "|---" * (7 + len(BEHAVIOURS)) + "|"]
     for (name, split, guidance), by_seed in sorted(_grouped(entries).items()):
         seeds = ", ".join(map(str, sorted(by_seed)))
         demos = [e["demos"] for e in by_seed.values()][0]
         lines.append(f"| {name} ({split}, {guidance:g}) | {seeds} | demonstrations (by strategy) | — | "
                      f"{_pct(sum(v['share'] * v['success'] for v in demos.values()))} | — | "
-                     + " | ".join(_pct(demos.get(b, {}).get("share", 0.0)) for b in BEHAVIOURS) + " |")
+                     + " | ".join(_pct(demos.get(b, {}).get("share", 0.0)) for b in BEHAVIOURS) + " | |")
         rollouts = [e["rollouts"] for e in by_seed.values()]
         lines.append(f"| | | base actor's round-1 rollouts (evolution states) | — | "
                      f"{_pct(sum(sum(v['share'] * v['success'] for v in r.values()) for r in rollouts) / len(rollouts))}"
                      " | — | " + " | ".join(_pct(sum(r.get(b, {}).get("share", 0.0) for r in rollouts) / len(rollouts))
-                                          for b in BEHAVIOURS) + " |")
+                                          for b in BEHAVIOURS) + " | |")
         arms = [arm for arm in ("base", *CONDITIONS) if all(arm in entry["arms"] for entry in by_seed.values())]
         for arm in arms:
             episodes = list(_pooled(by_seed, arm).values())
@@ -129,14 +130,20 @@ def behaviour_table(entries: dict) -> str:
             label = "base actor" if arm == "base" else f"round 1, {arm}"
             lines.append(f"| | | {label} | {len(episodes)} | {_pct(sum(e[0] for e in episodes) / len(episodes))} | "
                          f"{sum(won) / len(won):.1f} | " if won else f"| | | {label} | {len(episodes)} | 0.0 | — | ")
-            lines[-1] += " | ".join(_pct(sum(e[2] == b for e in episodes) / len(episodes)) for b in BEHAVIOURS) + " |"
+            per_seed = " / ".join(
+                f"{_pct(sum(e[0] for e in entry['arms'][arm].values()) / len(entry['arms'][arm]))}, "
+                f"{_pct(sum(e[2] == 'direct' for e in entry['arms'][arm].values()) / len(entry['arms'][arm]))}"
+                for _, entry in sorted(by_seed.items()))
+            lines[-1] += " | ".join(_pct(sum(e[2] == b for e in episodes) / len(episodes)) for b in BEHAVIOURS) \
+                + f" | {per_seed} |"
         for a, b in (("positive", "negative"), (arms[1], "base")):
             if a not in arms or b not in arms:
                 continue
             first, second = _pooled(by_seed, a), _pooled(by_seed, b)
-            lines.append(f"| | | {a} − {'base actor' if b == 'base' else b} (paired by state) | {len(first)} | "
+            error = "s.e. clustered by seed" if len(by_seed) > 1 else "paired by state"
+            lines.append(f"| | | {a} − {'base actor' if b == 'base' else b} ({error}) | {len(first)} | "
                          f"{_difference(first, second, lambda e: e[0])} | — | "
-                         f"{_difference(first, second, lambda e: e[2] == 'direct')} | | | |")
+                         f"{_difference(first, second, lambda e: e[2] == 'direct')} | | | | |")
     return "\n".join(lines)
 
 

@@ -27,13 +27,13 @@ def test_the_table_pools_seeds_and_pairs_conditions_on_states():
     entries = {"oracle@s0": _entry(0, [direct, direct], [slow, failed]),
                "oracle@s1": _entry(1, [direct, slow], [failed, failed])}
     lines = choices.behaviour_table(entries).splitlines()
-    assert lines[2] == "| oracle (dev, 1) | 0, 1 | demonstrations (by strategy) | — | 75.0 | — | 50.0 | 0.0 | 50.0 | 0.0 |"
+    assert lines[2] == "| oracle (dev, 1) | 0, 1 | demonstrations (by strategy) | — | 75.0 | — | 50.0 | 0.0 | 50.0 | 0.0 | |"
     # positive: 4 episodes, all successful, 3 direct (30 steps) and 1 detour (70): mean 40 steps
-    assert "| | | round 1, positive | 4 | 100.0 | 40.0 | 75.0 | 25.0 | 0.0 | 0.0 |" in lines
-    assert "| | | round 1, negative | 4 | 25.0 | 70.0 | 0.0 | 25.0 | 75.0 | 0.0 |" in lines
+    assert "| | | round 1, positive | 4 | 100.0 | 40.0 | 75.0 | 25.0 | 0.0 | 0.0 | 100.0, 100.0 / 100.0, 50.0 |" in lines
+    assert "| | | round 1, negative | 4 | 25.0 | 70.0 | 0.0 | 25.0 | 75.0 | 0.0 | 50.0, 0.0 / 0.0, 0.0 |" in lines
     # success differences by (seed, state): 0, 1 | 1, 1 -> +75; direct: 1, 1 | 1, 0 -> +75; clustered by seed
     difference = next(line for line in lines if line.startswith("| | | positive − negative"))
-    assert difference.startswith("| | | positive − negative (paired by state) | 4 | +75.0 ± ")
+    assert difference.startswith("| | | positive − negative (s.e. clustered by seed) | 4 | +75.0 ± ")
     assert " | — | +75.0 ± " in difference
     labels = choices.labels_table(entries).splitlines()
     assert labels[2] == ("| oracle@s0 | 0 | oracle_strategy | mode | 50.0 (100.0) / — / 50.0 (50.0) / — "
