@@ -193,7 +193,7 @@ def label_reader_flip_gain(chunks: np.ndarray, masks: np.ndarray, labels: np.nda
     moments = {}
     for label in FLIPPED:
         rows = labels == label
-        weight = masks[rows][..., None].astype(np.float64) * np.ones_like(chunks[rows])
+        weight = np.broadcast_to(masks[rows][..., None], chunks[rows].shape).astype(np.float64)
         count = weight.sum(axis=0)
         if not rows.any() or not (count > 1).any():
             continue

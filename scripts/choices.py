@@ -29,6 +29,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from pave_core.artifacts import write_bytes_atomic  # noqa: E402
 from pave_core.sim.behaviour import BEHAVIOURS  # noqa: E402
 from pave_core.stats import paired_difference  # noqa: E402
 
@@ -208,10 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         entries = json.loads(args.into.read_text()) if args.into.is_file() else {}
         entry = snapshot(args.workspace)
         entries[f"{args.name}@s{entry['seed']}"] = entry
-        args.into.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.into.with_suffix(".tmp")
-        tmp.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
-        tmp.replace(args.into)
+        write_bytes_atomic(args.into, (json.dumps(entries, indent=1, sort_keys=True) + "\n").encode())
         return 0
     entries = {key: entry for source in args.sources for key, entry in json.loads(source.read_text()).items()}
     body = behaviour_table(entries) + "\n\nLabels of round 1 (rollout chunks the critic or the oracle ranked):\n\n" \

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import torch
 
-from pave_core.artifacts import ArtifactError
+from pave_core.artifacts import ArtifactError, write_bytes_atomic
 from stages.common import DATA_ROOT, StageError
 from stages.evolve import measure_condition_use
 
@@ -106,10 +106,8 @@ def main(argv: list[str] | None = None) -> int:
         except (ArtifactError, StageError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 1
-        args.into.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.into.with_suffix(".tmp")
-        tmp.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
-        tmp.replace(args.into)  # a killed run leaves the previous file whole
+        # a killed run leaves the previous file whole
+        write_bytes_atomic(args.into, (json.dumps(entries, indent=1, sort_keys=True) + "\n").encode())
         return 0
     body = table({name: entry for source in args.sources for name, entry in read_entries(source).items()})
     if args.write is None:
