@@ -1,4 +1,4 @@
-"""PAVE world-action actor: frozen encoder (V-JEPA 2 or DINOv2) + LoRA Qwen2 + flow-matching DiT (paper section 3.1).
+"""PAVE world-action actor: frozen encoder (V-JEPA 2, V-JEPA 2.1 or DINOv2) + LoRA Qwen2 + flow-matching DiT (paper section 3.1).
 
 The names below are imported from their submodule on first use, not with the package: importing
 one submodule (``pave_core.models.config``, which the pool and relabel stages read through
@@ -13,10 +13,11 @@ _SUBMODULE_OF = {name: submodule for submodule, names in {
     "actor": ("ActorBatch", "WorldActionActor", "actor_loss", "load_actor", "parameter_counts", "save_actor"),
     "backbone": ("WorldActionBackbone",),
     "config": ("ActionExpertConfig", "ActorConfig", "BackboneConfig", "Dinov2EncoderConfig", "EncoderConfig",
-               "VJEPA2EncoderConfig", "encoder_config"),
+               "VJEPA2EncoderConfig", "VJEPA21EncoderConfig", "encoder_config"),
     "encoders": ("FrozenVisualEncoder", "frozen_encoder", "pair_tokens"),
     "encoders.dinov2": ("Dinov2Encoder", "check_dinov2_checkpoint"),
     "encoders.vjepa2": ("VJEPA2Encoder", "check_vjepa2_checkpoint"),
+    "encoders.vjepa2_1": ("VJEPA21Encoder", "load_released_checkpoint"),
     "predictors": ("LocalPredictor", "MultiHorizonPredictor", "masked_cosine_loss"),
     "tokenizer": ("ADVANTAGE_PHRASES", "Condition", "build_word_tokenizer", "format_prompt", "load_tokenizer",
                   "tokenize_prompts"),

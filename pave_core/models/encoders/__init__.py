@@ -1,10 +1,10 @@
 """The frozen visual encoders E, one module per family behind one interface (``FrozenVisualEncoder``):
-V-JEPA 2, a video encoder whose E_pair encodes the two-frame clip, and DINOv2, a single-image
-encoder whose E_pair is formed from each frame's own grid (``pair_tokens``)."""
+V-JEPA 2 and V-JEPA 2.1, video encoders whose E_pair encodes the two-frame clip, and DINOv2, a
+single-image encoder whose E_pair is formed from each frame's own grid (``pair_tokens``)."""
 
 from __future__ import annotations
 
-from pave_core.models.config import Dinov2EncoderConfig, EncoderConfig, VJEPA2EncoderConfig
+from pave_core.models.config import Dinov2EncoderConfig, EncoderConfig, VJEPA2EncoderConfig, VJEPA21EncoderConfig
 from pave_core.models.encoders.base import FrameEncoder, FrozenVisualEncoder, Views, pair_tokens
 
 
@@ -17,6 +17,10 @@ def frozen_encoder(cfg: EncoderConfig, load_pretrained: bool = True) -> FrozenVi
         from pave_core.models.encoders.vjepa2 import VJEPA2Encoder
 
         return VJEPA2Encoder(cfg, load_pretrained)
+    if isinstance(cfg, VJEPA21EncoderConfig):
+        from pave_core.models.encoders.vjepa2_1 import VJEPA21Encoder
+
+        return VJEPA21Encoder(cfg, load_pretrained)
     if isinstance(cfg, Dinov2EncoderConfig):
         from pave_core.models.encoders.dinov2 import Dinov2Encoder
 

@@ -45,7 +45,7 @@ def check_vjepa2_checkpoint(local_dir: str | Path) -> None:
         raise ValueError(
             f"{local_dir} holds a V-JEPA 2.1 checkpoint ({', '.join(found) or 'named 2.1'}); installed "
             "transformers implements V-JEPA 2 only and would compute wrong features without an error. "
-            "Use a V-JEPA 2 checkpoint."
+            "Load 2.1 with model.encoder=vjepa2_1 and model.encoder_path at its released .pt file."
         )
     if raw.get("model_type") != "vjepa2":
         raise ValueError(f"{local_dir} is not a V-JEPA 2 checkpoint (model_type={raw.get('model_type')!r})")
