@@ -14,9 +14,11 @@ from pave_core.models.encoders import FrozenVisualEncoder
 from pave_core.models.encoders import shipped as shipped_weights
 
 
-def folder_lineage(folder: Path) -> dict[str, str]:
-    """sha256 of every file of a local weights folder, by relative path."""
-    return {p.relative_to(folder).as_posix(): sha256_file(p) for p in sorted(folder.rglob("*")) if p.is_file()}
+def weights_lineage(path: Path) -> dict[str, str]:
+    """sha256 of a checkpoint file by its name, or of every file of a local weights folder by relative path."""
+    if path.is_file():
+        return {path.name: sha256_file(path)}
+    return {f.relative_to(path).as_posix(): sha256_file(f) for f in sorted(path.rglob("*")) if f.is_file()}
 
 
 def prepare_encoder(cfg: EncoderConfig, init_seed: int, shipped: str | None = None) -> tuple[FrozenVisualEncoder, dict]:
@@ -26,7 +28,7 @@ def prepare_encoder(cfg: EncoderConfig, init_seed: int, shipped: str | None = No
         if cfg.pretrained_path is None:
             return build_encoder(cfg, init_seed), {"random_init": {"init_seed": init_seed}}
         folder = Path(cfg.pretrained_path)
-        return build_encoder(cfg, init_seed), {"local": {"path": str(folder), "files": folder_lineage(folder)}}
+        return build_encoder(cfg, init_seed), {"local": {"path": str(folder), "files": weights_lineage(folder)}}
     source = shipped_weights.shipped(shipped)
     if cfg.pretrained_path is not None:
         raise ValueError(f"encoder weights from both a local folder ({cfg.pretrained_path}) and package {shipped}; "

@@ -13,8 +13,8 @@ from pave_core.artifacts import open_artifact, sha256_file
 from pave_core.config import ModelParams, compose_params_yaml
 from pave_core.episodes.manifest import read_manifest
 from pave_core.features import ENCODER_FILE, FEATURES_FILE, build_encoder, encode_collection
-from pave_core.models.config import ActorConfig
-from pave_core.models.encoders import shipped
+from pave_core.models.config import ActorConfig, VJEPA21EncoderConfig
+from pave_core.models.encoders import frozen_encoder, shipped
 from pave_core.summary import describe
 from stages import encode, weights
 from stages.common import StageError
@@ -106,3 +106,18 @@ def test_weights_from_a_package_of_another_family_are_refused(tmp_path, monkeypa
 def test_params_name_exactly_the_shipped_weights():
     literal, _ = typing.get_args(ModelParams.model_fields["encoder_weights"].annotation)  # Literal[...] | None
     assert set(typing.get_args(literal)) == set(shipped.SHIPPED)
+
+
+def test_a_released_vjepa2_1_checkpoint_becomes_the_runs_encoder_with_its_file_hash(tmp_path):
+    torch.manual_seed(3)
+    source = frozen_encoder(VJEPA21EncoderConfig())
+    checkpoint = tmp_path / "vjepa2_1_vitl_dist_vitG_384.pt"
+    torch.save({"ema_encoder": {f"module.backbone.{k}": v for k, v in source.vit.state_dict().items()}}, checkpoint)
+    root = _workspace(tmp_path / "run", *RANDOM_VJEPA2, "model.encoder=vjepa2_1", f"model.encoder_path={checkpoint}")
+    prepared, features = _prepare_and_encode(root)
+    assert prepared.meta["encoder"]["kind"] == "vjepa2_1"
+    assert prepared.meta["source"] == {"local": {"path": str(checkpoint),
+                                                 "files": {checkpoint.name: sha256_file(checkpoint)}}}
+    saved = load_file(prepared.file(ENCODER_FILE))
+    assert all(torch.equal(saved[k], v) for k, v in source.state_dict().items())
+    assert [i["hash"] for i in features.meta["inputs"]][1] == prepared.hash
