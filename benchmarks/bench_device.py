@@ -6,6 +6,8 @@
    synthetic set) on one CPU thread and on CUDA, in the same run, and their ratio.
 3. act_latency: batch-1 ``Policy.act`` (two views, 20-step chunk, 4 flow steps) of the paper preset
    and the tiny default, p50/p95 with CUDA synchronisation (the paper's Table 5: 62.2 ms p50).
+4. paper_preset_vjepa2_1: the paper preset with the paper's own encoder, V-JEPA 2.1 ViT-L/16
+   (pave_core/models/encoders/vjepa2_1.py): its counts, a bf16 update at batch 2, act latency.
 
 Imports torch, transformers, peft, safetensors, numpy, pydantic and the model code only (no
 simulator, DVC, MCAP or pyarrow): the GPU image has no more. Without CUDA, the CPU parts run and
@@ -29,7 +31,7 @@ import torch
 
 from pave_core.distributed import SINGLE
 from pave_core.models.actor import WorldActionActor, parameter_counts
-from pave_core.models.config import ActorConfig
+from pave_core.models.config import ActorConfig, encoder_preset
 from pave_core.models.tokenizer import build_word_tokenizer, tokenize_prompts
 from pave_core.normalizer import Normalizer
 from pave_core.policy import Policy
@@ -140,9 +142,10 @@ def main() -> None:
               "load_average_start": os.getloadavg()}
     deadline = time.perf_counter() + args.budget_s
     parts = {  # name -> (share of the budget, the measurement given its seconds)
-        "paper_preset_train": (0.35, lambda seconds: paper_train(updates, seconds) if cuda else no_cuda),
-        "tiny_actor_updates": (0.3, lambda seconds: tiny_updates(updates, seconds, cuda)),
-        "act_latency": (0.35, lambda seconds: latencies(calls, seconds, cuda)),
+        "paper_preset_train": (0.3, lambda seconds: paper_train(updates, seconds) if cuda else no_cuda),
+        "tiny_actor_updates": (0.25, lambda seconds: tiny_updates(updates, seconds, cuda)),
+        "act_latency": (0.3, lambda seconds: latencies(calls, seconds, cuda)),
+        "paper_preset_vjepa2_1": (0.15, lambda seconds: paper_vjepa2_1(updates, calls, seconds, cuda)),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     for name, (share, measure) in parts.items():
@@ -168,6 +171,19 @@ def paper_train(updates: int, budget_s: float) -> dict:
     return {"online_parameters": counts["online"],
             **{f"batch_{b}": time_updates(ActorConfig.paper(), Runtime.of("cuda", "bf16"), b, min(updates, 10),
                                           budget_s / 2) for b in (2, 8)}}
+
+
+def paper_vjepa2_1(updates: int, calls: int, budget_s: float, cuda: bool) -> dict:
+    """The paper preset with the paper's own encoder, V-JEPA 2.1 ViT-L/16 (model.encoder=vjepa2_1):
+    its parameter counts and, on CUDA, a bf16 update at batch 2 and batch-1 act latency."""
+    config = ActorConfig.paper().model_copy(update={"encoder": encoder_preset("paper", "vjepa2_1")})
+    with torch.device("meta"):
+        counts = parameter_counts(WorldActionActor(config, load_pretrained=False))
+    result = {"encoder_parameters": counts["encoder"], "online_parameters": counts["online"]}
+    if not cuda:
+        return {**result, "cuda": f"skipped: no CUDA device (torch {torch.__version__})"}
+    return {**result, "batch_2": time_updates(config, Runtime.of("cuda", "bf16"), 2, min(updates, 10), budget_s / 2),
+            "act_cuda_bf16": act_latency(config, Runtime.of("cuda", "bf16"), calls, budget_s / 2)}
 
 
 def latencies(calls: int, budget_s: float, cuda: bool) -> dict:

@@ -33,6 +33,7 @@ def test_the_device_benchmark_imports_without_the_simulator_dvc_or_mcap_and_writ
     report = json.loads(out.read_text())
     assert report["tiny_actor_updates"]["cpu_1_thread"]["updates"] == 3
     assert report["act_latency"]["tiny_cpu_fp32"]["chunk"] == [20, 7]
+    assert report["paper_preset_vjepa2_1"]["encoder_parameters"] == 304_680_960
     if not torch.cuda.is_available():
         assert report["paper_preset_train"].startswith("skipped: no CUDA device")
         assert report["tiny_actor_updates"]["cuda"].startswith("skipped: no CUDA device")
