@@ -96,6 +96,9 @@ encoders:
   - name: enc-vjepa2-random
     set: [model.encoder=vjepa2, model.encoder_weights=null, model.encoder_layers=null]
     rows: {base: "random-init V-JEPA 2, tiny (2 x 16 tokens of width 64; the CPU default before DINOv2-S) (Table 9)"}
+  - name: enc-vjepa2_1-random
+    set: [model.encoder=vjepa2_1, model.encoder_weights=null, model.encoder_layers=null]
+    rows: {base: "random-init V-JEPA 2.1, tiny (2 x 16 tokens of width 64): a shape and cost row; the released ViT-L is for a GPU box (Table 9)"}
   - name: enc-dinov2-s-random
     set: [model.encoder=dinov2, model.encoder_weights=null, model.encoder_layers=null]
     rows: {base: "random-init DINOv2 ViT-S/14 at 56 px (what the architecture gives without its weights)"}
