@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from pave_core.artifacts import sha256_json
 from pave_core.sim.tasks import (LIBERO_FIXED_STATES, LIBERO_PRO_DIMENSIONS, SCRIPTED_LIBERO_SUITES, Strategy,
-                                  get_task, liberopro_variant)
+                                  get_task, liberopro_variant, paraphrases_of)
 
 
 class ConfigError(ValueError):
@@ -496,13 +496,9 @@ class Params(_Section):
         # Checked before any stage runs: the robustness stage comes after hours of collection and training.
         for dimension in self.robustness.dimensions:
             for task in self.sim.tasks:
-                spec = get_task(task)
-                if dimension == "language" and not spec.paraphrases:
+                if dimension == "language" and not paraphrases_of(task):
                     raise ValueError(f"robustness.dimensions: language cannot perturb {task}: it has no paraphrases "
-                                     "(TaskSpec.paraphrases; LIBERO-PRO's liberopro_lan paraphrases LIBERO's tasks)")
-                if dimension == "robot_init" and spec.family == "libero":
-                    raise ValueError(f"robustness.dimensions: robot_init cannot perturb {task}: a LIBERO task's "
-                                     "fixed init state sets every joint, overwriting the offset")
+                                     "(TaskSpec.paraphrases, or a LIBERO task's LIBERO-PRO lan variant)")
         return self
 
     @model_validator(mode="after")

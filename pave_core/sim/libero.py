@@ -325,9 +325,13 @@ class LiberoEnv(SimEnv):
     :func:`pave_core.sim.families.make_env` (``make_env("libero_object.0")``)."""
 
     #: The flattened MuJoCo state (time, qpos, qvel) the last reset placed, before its settle steps:
-    #: for a heldout id exactly LIBERO's fixed init state, else the sampled placement (the format of
-    #: LIBERO's init files). None before the first reset.
+    #: for a heldout id exactly LIBERO's fixed init state (with ``arm_offset`` added, if one was set),
+    #: else the sampled placement (the format of LIBERO's init files). None before the first reset.
     initial_state: np.ndarray | None = None
+    #: Offsets (radians) added to the arm's joint angles by the next reset once its state is placed,
+    #: before the settle steps: the robustness suite's ``robot_init`` on a task whose fixed init state
+    #: sets every joint. Consumed by that reset (None: no offset).
+    arm_offset: np.ndarray | None = None
 
     def _build(self, spec: TaskSpec) -> Any:
         import_libero()
@@ -384,6 +388,12 @@ class LiberoEnv(SimEnv):
             env.sim.set_state_from_flattened(state)
             env.sim.forward()
             env._post_process()  # LIBERO's object states (lights, switches) follow the new state
+        if self.arm_offset is not None:
+            robot = env.robots[0]
+            env.sim.data.qpos[robot._ref_joint_pos_indexes] += self.arm_offset
+            env.sim.data.qvel[robot._ref_joint_vel_indexes] = 0.0
+            env.sim.forward()
+            self.arm_offset = None
         self.initial_state = np.array(env.sim.get_state().flatten(), dtype=np.float64)
         for _ in range(SETTLE_STEPS):
             env.step(SETTLE_ACTION)

@@ -34,7 +34,7 @@ import numpy as np
 
 from pave_core.sim.env import Observation, SimEnv, StepResult
 from pave_core.sim.families import make_env
-from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS, get_task, liberopro_variant
+from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS, get_task, liberopro_variant, paraphrases_of
 
 # Scene materials of robosuite's tabletop arenas (those present in a model are tinted).
 SCENE_MATERIALS = ("floorplane", "walls_mat", "table_ceramic", "table_mat", "light-wood", "dark-wood")
@@ -99,23 +99,30 @@ class CameraViewpoint(Perturbation):
 
 
 class RobotInitialState(Perturbation):
-    """Each arm joint's initial angle offset by N(0, 0.1 rad) (x strength)."""
+    """Each arm joint's initial angle offset by N(0, 0.1 rad) (x strength). A LIBERO task's fixed init
+    state sets every joint, so there the offset is added after the state is placed, before its
+    settle steps (``LiberoEnv.arm_offset``); the objects stay where the fixed state put them."""
 
     def attach(self, env: SimEnv) -> None:
         self.robot = env.raw.robots[0]
         self.init_qpos = np.array(self.robot.init_qpos, dtype=np.float64)
 
     def before_reset(self, env: SimEnv, rng: np.random.Generator) -> None:
-        self.robot.init_qpos = self.init_qpos + rng.normal(0.0, 0.1, self.init_qpos.shape) * self.strength
+        offset = rng.normal(0.0, 0.1, self.init_qpos.shape) * self.strength
+        if get_task(env.task).family == "libero":
+            env.arm_offset = offset
+        else:
+            self.robot.init_qpos = self.init_qpos + offset
 
 
 class LanguageInstruction(Perturbation):
-    """One of three paraphrases of the instruction (strength 0: the original)."""
+    """One of the task's paraphrases of the instruction (strength 0: the original); a LIBERO task's is
+    its LIBERO-PRO ``lan`` variant's instruction (:func:`pave_core.sim.tasks.paraphrases_of`)."""
 
     def instruction(self, task: str, instruction: str, rng: np.random.Generator) -> str:
         # The paraphrases keep the task's meaning; a word-level tokenizer sees their new words as
         # [UNK], a pretrained Qwen tokenizer reads them.
-        paraphrases = get_task(task).paraphrases
+        paraphrases = paraphrases_of(task)
         choice = paraphrases[rng.integers(len(paraphrases))]
         return choice if self.strength > 0 else instruction
 

@@ -95,7 +95,7 @@ class TaskSpec:
             the unperturbed suite); None otherwise.
         paraphrases: rewordings of the instruction that keep its meaning, for the robustness
             suite's ``language`` dimension; () where none are written (LIBERO's tasks: LIBERO-PRO's
-            ``lan`` variants paraphrase those).
+            ``lan`` variants paraphrase those, :func:`paraphrases_of`).
 
     For a LIBERO task ``env_name`` is LIBERO's task name (its bddl file's stem; a LIBERO-PRO variant's
     file has its original's stem).
@@ -204,6 +204,18 @@ def get_task(name: str) -> TaskSpec:
         raise UnknownTaskError(
             f"unknown task {name!r}; valid tasks: {_valid_names()}"
         ) from None
+
+
+def paraphrases_of(task: str) -> tuple[str, ...]:
+    """The rewordings the robustness suite's ``language`` dimension draws from: the task's own, else
+    (a LIBERO task) the instruction of its LIBERO-PRO ``lan`` variant; () where there is neither."""
+    spec = get_task(task)
+    if spec.paraphrases or spec.family != "libero":
+        return spec.paraphrases
+    try:
+        return (get_task(liberopro_variant(task, "lan")).instruction,)
+    except ValueError:
+        return ()
 
 
 def liberopro_variant(task: str, perturbation: str) -> str:

@@ -192,19 +192,41 @@ def test_objects_of_interest_with_a_region():
         assert o.agentview.shape == (64, 64, 3) and not o.agentview.any()  # render=False: blank images
 
 
-@pytest.mark.parametrize("dimension, why", [("language", "it has no paraphrases"),
-                                             ("robot_init", "a LIBERO task's fixed init state sets every joint")])
-def test_a_robustness_dimension_that_cannot_perturb_a_libero_task_is_refused_by_the_config(dimension, why):
-    """Before any stage runs: the robustness stage comes after hours of collection and training."""
+def test_all_seven_robustness_dimensions_and_liberopros_three_apply_to_a_libero_task():
+    """Checked by the config before any stage runs; language needs a paraphrase, which a LIBERO task
+    has only through its LIBERO-PRO lan variant."""
     import yaml
 
-    from pave_core.config import ConfigError, compose_params_yaml, parse_params
+    from pave_core.config import compose_params_yaml, parse_params
+    from pave_core.sim.perturbations import DIMENSIONS
+    from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS, paraphrases_of
 
-    params = yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=libero", f"robustness.dimensions=[camera,{dimension}]"]))
-    with pytest.raises(ConfigError, match=f"robustness.dimensions: {dimension} cannot perturb libero_object.0: {why}"):
-        parse_params(params)
-    parse_params({**params, "robustness": {**params["robustness"], "dimensions": ["camera", "lighting", "background",
-                                                                                   "sensor_noise", "object_layout"]}})
+    every = sorted(DIMENSIONS) + sorted(LIBERO_PRO_DIMENSIONS)
+    params = yaml.safe_load(compose_params_yaml(ROOT / "conf", ["profile=libero", f"robustness.dimensions=[{','.join(every)}]"]))
+    assert parse_params(params).robustness.dimensions == every
+    assert paraphrases_of(TASK) == (get_task("libero_object_lan.0").instruction,)
+    # LIBERO-PRO perturbs four suites, not libero_90: language would be refused there
+    assert paraphrases_of("libero_90.0") == ()
+
+
+def test_robot_init_and_language_perturb_a_fixed_state_and_leave_its_objects_where_they_are(env):
+    from pave_core.sim.perturbations import PerturbedEnv
+
+    plain = env.reset(HELDOUT)
+    placed = env.initial_state.copy()
+    arm = np.array(env.raw.robots[0]._ref_joint_pos_indexes)
+    robot_init = PerturbedEnv(env, "robot_init", strength=1.0, seed=0)
+    moved = robot_init.reset(HELDOUT)
+    # the placed state is LIBERO's fixed state but for the arm's joints (state = time, qpos, qvel)
+    assert np.nonzero(env.initial_state != placed)[0].tolist() == (arm + 1).tolist()
+    np.testing.assert_array_equal(moved.object_pos, plain.object_pos)  # the objects stay put
+    assert np.linalg.norm(moved.eef_pos - plain.eef_pos) > 0.01 and robot_init.instruction == env.instruction
+    assert_same([robot_init.reset(HELDOUT)], [moved])  # the same episode draws the same offset
+    assert_same([env.reset(HELDOUT)], [plain])  # and a plain reset is LIBERO's state again
+
+    language = PerturbedEnv(env, "language", strength=1.0, seed=0)
+    assert_same([language.reset(HELDOUT)], [plain])  # only the instruction changes
+    assert language.instruction == get_task("libero_object_lan.0").instruction != env.instruction
 
 
 def test_a_libero_task_without_a_scripted_expert_is_refused_by_the_config():
