@@ -1,8 +1,16 @@
 """Checkpoint round trip: identical outputs after reload, LoRA adapters included."""
 
+import pytest
 import torch
 
-from pave_core.models import load_actor, load_tokenizer, save_actor, tokenize_prompts
+from pave_core.models import ActorConfig, load_actor, load_tokenizer, save_actor, tokenize_prompts
+from pave_core.models.config import encoder_preset
+
+
+@pytest.fixture(params=["vjepa2", "vjepa2_1"])
+def config(request) -> ActorConfig:
+    """The tiny preset with each video encoder family (the checkpoint records which)."""
+    return ActorConfig.tiny().model_copy(update={"encoder": encoder_preset("tiny", request.param)})
 
 
 def test_round_trip_gives_identical_outputs(tmp_path, actor, batch, config, tokenizer):
