@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from pave_core.sim.experts import (
 )
 from pave_core.sim.tasks import SCRIPTED_LIBERO_SUITES, TaskSpec
 
-__all__ = ["GRASPS", "Grasp", "libero_object_expert", "libero_object_name", "make_libero_expert"]
+__all__ = ["GRASPS", "Grasp", "libero_object_expert", "libero_object_name", "libero_spatial_expert", "make_libero_expert"]
 
 # Scene constants (libero_object's floor scene, metres, world frame).
 _BASKET_RIM = 0.15  # basket rim above the basket body's origin (mesh top at +0.146)
@@ -147,45 +148,55 @@ def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
     return v if n <= limit else v * (limit / n)
 
 
-def libero_object_expert(task: str, obj: str) -> WaypointExpert:
-    """The waypoint expert for registered task ``task``, whose object is ``obj`` (a GRASPS key)."""
-    g = GRASPS[obj]
-    yaw = lambda obs, memo: g.fingers  # noqa: E731 - a constant target
+def _pick_place_expert(
+    task: str,
+    *,
+    fingers: float,
+    grasp: Callable[[Observation], np.ndarray],
+    approach_z: Callable[[Observation], float],
+    travel_z: Callable[[Observation, dict], float],
+    goal: Callable[[Observation], np.ndarray],
+    drop_z: Callable[[Observation], float],
+    reach: float,
+    close_steps: int = 8,
+) -> WaypointExpert:
+    """The pick-and-place phases both LIBERO experts share, over the first object of interest.
+
+    Args:
+        fingers: direction (world xy, radians, modulo pi) of the finger line during the approach.
+        grasp: the eef site's position at the grasp.
+        approach_z: the eef site's height over the grasp point before the descent (never lower
+            than the hand already is: it does not sweep down through the neighbours).
+        travel_z: ``(obs, memo) -> z`` the eef height the lift rises to (``memo["grasp"]`` and
+            ``memo["obj_at_grasp"]`` are set); the carry keeps the object at the height this gives it.
+        goal: the place target's position (its xy is where the object goes).
+        drop_z: the object origin's height when released.
+        reach: bound on the hand-object offset the carry corrects for (the object's size plus a
+            slip), so an object that was not picked up sends the hand over the goal, not chasing
+            the object's offset out of reach.
+        close_steps: steps the gripper closes, not moving, before the lift (the fingers close
+            about 6 mm a step each side together: 8 steps close on a 0.03 m object, a thin rim
+            from the full 0.08 m opening takes 14).
+    """
+    yaw = lambda obs, memo: fingers  # noqa: E731 - a constant target
 
     def above(obs: Observation, memo: dict) -> np.ndarray:
-        # Over the object, the fingertips 5 cm above its top (the eef site 6 cm), never lower
-        # than now: the hand does not sweep down through the neighbours on its way.
-        z = _obj(obs)[2] + g.top + _APPROACH_ABOVE_TOP
-        return np.array([*_obj(obs)[:2], max(obs.eef_pos[2], z)])
-
-    def grasp(obs: Observation, memo: dict) -> np.ndarray:
-        return np.array([*_obj(obs)[:2], max(_obj(obs)[2] + g.grasp_dz(), _MIN_GRASP_Z)])
-
-    def travel_z(obs: Observation, memo: dict) -> float:
-        # The eef height at which the object's bottom (as grasped) clears the basket rim.
-        bottom = memo["obj_at_grasp"][2] - g.bottom
-        rim = _basket(obs)[2] + _BASKET_RIM + _RIM_CLEARANCE
-        return min(memo["grasp"][2] + rim - bottom, _MAX_TRAVEL_Z)
+        return np.array([*grasp(obs)[:2], max(obs.eef_pos[2], approach_z(obs))])
 
     def lift(obs: Observation, memo: dict) -> np.ndarray:
         return np.array([*memo["grasp"][:2], travel_z(obs, memo)])
 
     def carry(obj_z):
-        # Put the object (not the hand) at obj_z over the basket centre: target + (eef - object),
-        # so a grasp that slipped or tilted still lands the object's origin there. The hand-object
-        # offset is bounded (by the object's size), so an object that was not picked up sends the
-        # hand over the basket, not chasing the object's offset out of reach.
+        # Put the object (not the hand) at obj_z over the goal: target + (eef - object), so a grasp
+        # that slipped or tilted still lands the object's origin there.
         def f(obs: Observation, memo: dict) -> np.ndarray:
-            target = np.array([*_basket(obs)[:2], obj_z(obs, memo)])
-            return target + _clip_norm(obs.eef_pos - _obj(obs), max(g.bottom, g.top) + _MAX_SLIP)
+            target = np.array([*goal(obs)[:2], obj_z(obs, memo)])
+            return target + _clip_norm(obs.eef_pos - _obj(obs), reach)
 
         return f
 
     def high_obj_z(obs: Observation, memo: dict) -> float:
         return travel_z(obs, memo) - memo["grasp"][2] + memo["obj_at_grasp"][2]
-
-    def drop_obj_z(obs: Observation, memo: dict) -> float:
-        return _basket(obs)[2] + _DROP_BOTTOM + g.bottom
 
     def remember_grasp(obs: Observation, memo: dict) -> None:
         memo["grasp"] = obs.eef_pos.copy()
@@ -196,20 +207,124 @@ def libero_object_expert(task: str, obj: str) -> WaypointExpert:
         [
             Phase("above", above, OPEN, tol=0.015, max_steps=60, yaw=yaw),
             Phase(
-                "descend", grasp, OPEN, tol=0.004, max_steps=40, speed=0.6, gain=2.0,
+                "descend", lambda o, m: grasp(o), OPEN, tol=0.004, max_steps=40, speed=0.6, gain=2.0,
                 remember=remember_grasp, yaw=yaw,
             ),
-            Phase("close", _hold("grasp"), CLOSE, tol=1.0, min_steps=8, max_steps=8),
+            Phase("close", _hold("grasp"), CLOSE, tol=1.0, min_steps=close_steps, max_steps=close_steps),
             Phase("lift", lift, CLOSE, tol=0.02, max_steps=60),
             Phase("carry", carry(high_obj_z), CLOSE, tol=0.02, max_steps=80),
             Phase(
-                "lower", carry(drop_obj_z), CLOSE, tol=0.015, max_steps=40, speed=0.5,
+                "lower", carry(lambda o, m: drop_z(o)), CLOSE, tol=0.015, max_steps=40, speed=0.5,
                 remember=_store_eef("release"),
             ),
             Phase("release", _here, OPEN, tol=1.0, min_steps=6, max_steps=6),
             Phase("retreat", lambda o, m: m["release"] + np.array([0, 0, 0.1]), OPEN, tol=0.0,
                   max_steps=10**9),
         ],
+    )
+
+
+def libero_object_expert(task: str, obj: str) -> WaypointExpert:
+    """The waypoint expert for registered task ``task``, whose object is ``obj`` (a GRASPS key)."""
+    g = GRASPS[obj]
+
+    def grasp(obs: Observation) -> np.ndarray:
+        return np.array([*_obj(obs)[:2], max(_obj(obs)[2] + g.grasp_dz(), _MIN_GRASP_Z)])
+
+    def travel_z(obs: Observation, memo: dict) -> float:
+        # The eef height at which the object's bottom (as grasped) clears the basket rim.
+        bottom = memo["obj_at_grasp"][2] - g.bottom
+        rim = _basket(obs)[2] + _BASKET_RIM + _RIM_CLEARANCE
+        return min(memo["grasp"][2] + rim - bottom, _MAX_TRAVEL_Z)
+
+    return _pick_place_expert(
+        task,
+        fingers=g.fingers,
+        grasp=grasp,
+        # Over the object, the fingertips 5 cm above its top (the eef site 6 cm).
+        approach_z=lambda obs: _obj(obs)[2] + g.top + _APPROACH_ABOVE_TOP,
+        travel_z=travel_z,
+        goal=_basket,
+        drop_z=lambda obs: _basket(obs)[2] + _DROP_BOTTOM + g.bottom,
+        reach=max(g.bottom, g.top) + _MAX_SLIP,
+    )
+
+
+# libero_spatial: akita black bowl (LIBERO's google-scanned ``akita_black_bowl``), measured from its
+# collision geometry (box geoms, corners about the body origin): the origin is at the bottom
+# (lowest point +0.0016 m), the rim's top at +0.052 m, outer radius 0.054 m at the rim; the wall is
+# a ring of thin boxes (0.0026 m thick) leaning outward, centred at radius 0.047 m, 0.034 m up.
+_BOWL_TOP = 0.052
+_BOWL_RIM_R = 0.05  # the eef site goes over the rim wall, this far from the bowl's axis
+_BOWL_GRASP_DZ = 0.035  # eef site above the bowl's origin at the grasp: pads on the upper wall
+_BOWL_CARRY_CLEAR = 0.10  # the carried bowl's bottom this far above the plate's origin (neighbours
+# are at most 0.052 m tall above the table)
+_BOWL_MIN_LIFT = 0.05  # and at least this far above where it was grasped (out of a drawer)
+_BOWL_CLOSE_STEPS = 16  # the open fingers (0.086 m apart) close on the 0.003 m wall
+_BOWL_DROP_DZ = 0.03  # bowl origin above the plate's origin when released (plate top +0.016 m)
+_ROBOT_SIDE = np.pi  # world -x: toward the robot (its base is at x = -0.66)
+_MINUS_Y = -np.pi / 2
+#: Per-task grasp side (libero_spatial task name -> world xy direction, radians, from the bowl's axis
+#: to the grasped point of its rim): the finger line is along it (one finger inside the bowl, one
+#: outside), so the hand, 0.2 m long along the finger line, lies over the bowl and beyond the rim on
+#: that side. LIBERO's layout is fixed per task up to 2 cm, so the free side is a property of the
+#: task: the robot's side unless a neighbour sits there.
+BOWL_SIDES: dict[str, float] = {
+    # the ramekin is 0.13 m on the robot's side: its rim is where the outer finger would go
+    "between_the_plate_and_the_ramekin": _MINUS_Y,
+    "next_to_the_ramekin": _ROBOT_SIDE,
+    "from_table_center": _ROBOT_SIDE,
+    "on_the_cookie_box": _ROBOT_SIDE,
+    "in_the_top_drawer_of_the_wooden_cabinet": _ROBOT_SIDE,
+    "on_the_ramekin": _ROBOT_SIDE,
+    "next_to_the_cookie_box": _ROBOT_SIDE,
+    "on_the_stove": _ROBOT_SIDE,
+    "next_to_the_plate": _ROBOT_SIDE,
+    "on_the_wooden_cabinet": _ROBOT_SIDE,
+}
+_SPATIAL_RE = re.compile(r"^pick_up_the_black_bowl_(?P<where>[a-z_]+?)_and_place_it_on_the_plate$")
+
+
+def libero_spatial_where(libero_task: str) -> str:
+    """Where the bowl of a libero_spatial task starts (a :data:`BOWL_SIDES` key), from its LIBERO name.
+
+    Raises:
+        ValueError: for a name that is not one of libero_spatial's ten tasks.
+    """
+    match = _SPATIAL_RE.match(libero_task)
+    if match is None or match["where"] not in BOWL_SIDES:
+        raise ValueError(
+            f"no libero_spatial expert for LIBERO task {libero_task!r}; known bowl places: "
+            f"{', '.join(BOWL_SIDES)}"
+        )
+    return match["where"]
+
+
+def _plate(obs: Observation) -> np.ndarray:
+    """The plate's position: the second object of interest in every libero_spatial bddl."""
+    return obs.object_pos[3:6]
+
+
+def libero_spatial_expert(task: str, where: str) -> WaypointExpert:
+    """The waypoint expert for registered libero_spatial task ``task``, whose bowl starts ``where``
+    (a :data:`BOWL_SIDES` key)."""
+    side = BOWL_SIDES[where]
+    offset = np.array([_BOWL_RIM_R * np.cos(side), _BOWL_RIM_R * np.sin(side), _BOWL_GRASP_DZ])
+
+    def travel_z(obs: Observation, memo: dict) -> float:
+        bottom = max(_plate(obs)[2] + _BOWL_CARRY_CLEAR, memo["obj_at_grasp"][2] + _BOWL_MIN_LIFT)
+        return memo["grasp"][2] + bottom - memo["obj_at_grasp"][2]
+
+    return _pick_place_expert(
+        task,
+        fingers=side,
+        grasp=lambda obs: _obj(obs) + offset,
+        approach_z=lambda obs: _obj(obs)[2] + _BOWL_TOP + _APPROACH_ABOVE_TOP,
+        travel_z=travel_z,
+        goal=_plate,
+        drop_z=lambda obs: _plate(obs)[2] + _BOWL_DROP_DZ,
+        reach=float(np.linalg.norm(offset)) + _MAX_SLIP,
+        close_steps=_BOWL_CLOSE_STEPS,
     )
 
 
@@ -221,6 +336,9 @@ def make_libero_expert(spec: TaskSpec) -> WaypointExpert:
     """
     if spec.suite not in SCRIPTED_LIBERO_SUITES:
         raise NotImplementedError(
-            f"no scripted expert for task {spec.name!r}: LIBERO experts cover libero_object only"
+            f"no scripted expert for task {spec.name!r}: LIBERO experts cover "
+            f"{' and '.join(SCRIPTED_LIBERO_SUITES)} only"
         )
+    if spec.suite == "libero_spatial":
+        return libero_spatial_expert(spec.name, libero_spatial_where(spec.env_name))
     return libero_object_expert(spec.name, libero_object_name(spec.env_name))

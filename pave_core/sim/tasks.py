@@ -113,7 +113,7 @@ class TaskSpec:
 
 
 #: LIBERO suites with a scripted expert (pave_core/sim/libero_experts.py), so with demonstrations.
-SCRIPTED_LIBERO_SUITES = ("libero_object",)
+SCRIPTED_LIBERO_SUITES = ("libero_spatial", "libero_object")
 
 #: The strategies a robosuite task's scripted expert can follow (pave_core/sim/experts.py: direct,
 #: detour, hasty); LIBERO's experts are direct only. Here, not there, so params can be checked
