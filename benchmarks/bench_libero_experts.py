@@ -1,4 +1,5 @@
-"""Benchmark the libero_object scripted expert (pave_core.sim.libero_experts): success per task.
+"""Benchmark the LIBERO scripted experts (pave_core.sim.libero_experts: libero_object, libero_spatial):
+success per task.
 
 For each task and split, the expert runs one episode from each of the first n init-state ids of
 the split (``pave_core.episodes.splits.init_state_ids``), cameras off (rendering never changes the
@@ -7,6 +8,8 @@ libero_object; the adapter's 10 settle steps after each reset are not counted). 
 
 * ``demo``: freshly sampled placements (LIBERO's placement samplers seeded from the id), where
   PAVE's demonstrations come from; the figure the >= 90 % goal is about.
+* ``dev``: freshly sampled placements of another id block (the libero_spatial expert was tuned
+  on these);
 * ``heldout``: LIBERO's 50 fixed init states per task (the standard evaluation protocol), a
   separate figure.
 
@@ -18,6 +21,7 @@ Usage:
     python benchmarks/bench_libero_experts.py                         # 10 tasks x 50, both splits
     python benchmarks/bench_libero_experts.py --tasks libero_object.3 --episodes 5 --splits demo
     python benchmarks/bench_libero_experts.py --workers 2             # one process per task
+    python benchmarks/bench_libero_experts.py --suite libero_spatial --splits heldout --episodes 10
 """
 
 from __future__ import annotations
@@ -38,8 +42,8 @@ from benchmarks.bench_collect import _setup_child  # noqa: E402
 from results_file import package_versions, write_results  # noqa: E402
 
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "libero_experts.json"
-DEFAULT_TASKS = tuple(f"libero_object.{i}" for i in range(10))
-SPLITS = ("demo", "heldout")
+SPLITS = ("demo", "dev", "heldout")
+DEFAULT_SPLITS = ("demo", "heldout")
 
 
 def run_task(args: tuple[str, str, int]) -> dict:
@@ -115,20 +119,24 @@ def _summary(rows: list[dict]) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--tasks", default=",".join(DEFAULT_TASKS), help="comma-separated task names")
+    ap.add_argument("--tasks", default=None, help="comma-separated task names (default: the suite's ten)")
+    ap.add_argument("--suite", default="libero_object", help="the suite whose ten tasks run without --tasks")
     ap.add_argument("--episodes", type=int, default=50, help="episodes per task and split")
-    ap.add_argument("--splits", nargs="+", choices=SPLITS, default=list(SPLITS))
+    ap.add_argument("--splits", nargs="+", choices=SPLITS, default=list(DEFAULT_SPLITS))
     ap.add_argument("--workers", type=int, default=1, help="processes, one (task, split) each at a time")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output path")
     args = ap.parse_args(argv)
 
     _setup_child()
-    from pave_core.sim.tasks import get_task
+    from pave_core.sim.tasks import SCRIPTED_LIBERO_SUITES, get_task
 
-    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+    if args.tasks is None:
+        tasks = [f"{args.suite}.{i}" for i in range(10)]
+    else:
+        tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
     for t in tasks:
-        if get_task(t).suite != "libero_object":  # raises for an unregistered name
-            ap.error(f"task {t!r} is not a libero_object task")
+        if get_task(t).suite not in SCRIPTED_LIBERO_SUITES:  # raises for an unregistered name
+            ap.error(f"task {t!r} is not in a suite with a scripted expert ({', '.join(SCRIPTED_LIBERO_SUITES)})")
     if args.episodes < 1 or ("heldout" in args.splits and args.episodes > 50):
         ap.error("--episodes must be 1..50 (LIBERO has 50 fixed init states per task)")
     if args.workers < 1:

@@ -159,6 +159,7 @@ def _pick_place_expert(
     drop_z: Callable[[Observation], float],
     reach: float,
     close_steps: int = 8,
+    pull: np.ndarray | None = None,
 ) -> WaypointExpert:
     """The pick-and-place phases both LIBERO experts share, over the first object of interest.
 
@@ -177,6 +178,9 @@ def _pick_place_expert(
         close_steps: steps the gripper closes, not moving, before the lift (the fingers close
             about 6 mm a step each side together: 8 steps close on a 0.03 m object, a thin rim
             from the full 0.08 m opening takes 14).
+        pull: an optional move (world xyz, m) of the closed hand before the lift (a bowl dragged
+            out from under the cabinet's top before it rises); the lift and the carry heights are
+            then measured from where the pull ended.
     """
     yaw = lambda obs, memo: fingers  # noqa: E731 - a constant target
 
@@ -211,6 +215,11 @@ def _pick_place_expert(
                 remember=remember_grasp, yaw=yaw,
             ),
             Phase("close", _hold("grasp"), CLOSE, tol=1.0, min_steps=close_steps, max_steps=close_steps),
+            *(
+                [Phase("pull", lambda o, m: m["grasp"] + pull, CLOSE, tol=0.008, max_steps=20,
+                       speed=0.4, remember=remember_grasp)]
+                if pull is not None else []
+            ),
             Phase("lift", lift, CLOSE, tol=0.02, max_steps=60),
             Phase("carry", carry(high_obj_z), CLOSE, tol=0.02, max_steps=80),
             Phase(
@@ -259,9 +268,13 @@ _BOWL_RIM_R = 0.05  # the eef site goes over the rim wall, this far from the bow
 _BOWL_GRASP_DZ = 0.035  # eef site above the bowl's origin at the grasp: pads on the upper wall
 _BOWL_CARRY_CLEAR = 0.10  # the carried bowl's bottom this far above the plate's origin (neighbours
 # are at most 0.052 m tall above the table)
-_BOWL_MIN_LIFT = 0.05  # and at least this far above where it was grasped (out of a drawer)
+_BOWL_MIN_LIFT = 0.08  # and at least this far above where it was grasped (over a drawer's 0.056 m walls)
 _BOWL_CLOSE_STEPS = 16  # the open fingers (0.086 m apart) close on the 0.003 m wall
-_BOWL_DROP_DZ = 0.03  # bowl origin above the plate's origin when released (plate top +0.016 m)
+_BOWL_DROP_DZ = 0.03
+# In the top drawer (its floor 0.16 m above the table, walls 0.056 m high) the bowl's far side
+# (world -y) is under the cabinet's top, 0.01 m above the bowl's rim: it is dragged this far out
+# (the drawer opens toward +y), a little up, before it rises.
+_BOWL_PULLS = {"in_the_top_drawer_of_the_wooden_cabinet": np.array([0.0, 0.03, 0.005])}  # bowl origin above the plate's origin when released (plate top +0.016 m)
 _ROBOT_SIDE = np.pi  # world -x: toward the robot (its base is at x = -0.66)
 _MINUS_Y = -np.pi / 2
 #: Per-task grasp side (libero_spatial task name -> world xy direction, radians, from the bowl's axis
@@ -325,6 +338,7 @@ def libero_spatial_expert(task: str, where: str) -> WaypointExpert:
         drop_z=lambda obs: _plate(obs)[2] + _BOWL_DROP_DZ,
         reach=float(np.linalg.norm(offset)) + _MAX_SLIP,
         close_steps=_BOWL_CLOSE_STEPS,
+        pull=_BOWL_PULLS.get(where),
     )
 
 
