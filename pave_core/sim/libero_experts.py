@@ -160,6 +160,7 @@ def _pick_place_expert(
     reach: float,
     close_steps: int = 8,
     pull: np.ndarray | None = None,
+    lift_speed: float = 1.0,
 ) -> WaypointExpert:
     """The pick-and-place phases both LIBERO experts share, over the first object of interest.
 
@@ -181,6 +182,7 @@ def _pick_place_expert(
         pull: an optional move (world xyz, m) of the closed hand before the lift (a bowl dragged
             out from under the cabinet's top before it rises); the lift and the carry heights are
             then measured from where the pull ended.
+        lift_speed: the lift's speed limit (1.0: 0.05 m a step).
     """
     yaw = lambda obs, memo: fingers  # noqa: E731 - a constant target
 
@@ -220,7 +222,7 @@ def _pick_place_expert(
                        speed=0.4, remember=remember_grasp)]
                 if pull is not None else []
             ),
-            Phase("lift", lift, CLOSE, tol=0.02, max_steps=60),
+            Phase("lift", lift, CLOSE, tol=0.02, max_steps=60, speed=lift_speed),
             Phase("carry", carry(high_obj_z), CLOSE, tol=0.02, max_steps=80),
             Phase(
                 "lower", carry(lambda o, m: drop_z(o)), CLOSE, tol=0.015, max_steps=40, speed=0.5,
@@ -270,11 +272,16 @@ _BOWL_CARRY_CLEAR = 0.10  # the carried bowl's bottom this far above the plate's
 # are at most 0.052 m tall above the table)
 _BOWL_MIN_LIFT = 0.08  # and at least this far above where it was grasped (over a drawer's 0.056 m walls)
 _BOWL_CLOSE_STEPS = 16  # the open fingers (0.086 m apart) close on the 0.003 m wall
-_BOWL_DROP_DZ = 0.03
+_BOWL_DROP_DZ = 0.03  # bowl origin above the plate's origin when released (plate top +0.016 m)
+# The bowl hangs from its rim 0.05 m off its axis: a slower lift (0.025 m a step) keeps it in the
+# fingers (on dev placements a full-speed lift left a gripped bowl behind).
+_BOWL_LIFT_SPEED = 0.5
+_DRAWER = "in_the_top_drawer_of_the_wooden_cabinet"
 # In the top drawer (its floor 0.16 m above the table, walls 0.056 m high) the bowl's far side
-# (world -y) is under the cabinet's top, 0.01 m above the bowl's rim: it is dragged this far out
-# (the drawer opens toward +y), a little up, before it rises.
-_BOWL_PULLS = {"in_the_top_drawer_of_the_wooden_cabinet": np.array([0.0, 0.03, 0.005])}  # bowl origin above the plate's origin when released (plate top +0.016 m)
+# (world -y) is under the cabinet's top, 0.01 m above the bowl's rim: it is dragged 0.03 m out along
+# the drawer's slide (world (0.42, 0.91): the cabinet stands turned 154 degrees; the outer finger
+# then runs along the drawer's side wall, not into it), a little up, before it rises.
+_DRAWER_PULL = np.array([0.42 * 0.03, 0.91 * 0.03, 0.005])
 _ROBOT_SIDE = np.pi  # world -x: toward the robot (its base is at x = -0.66)
 _MINUS_Y = -np.pi / 2
 #: Per-task grasp side (libero_spatial task name -> world xy direction, radians, from the bowl's axis
@@ -338,7 +345,8 @@ def libero_spatial_expert(task: str, where: str) -> WaypointExpert:
         drop_z=lambda obs: _plate(obs)[2] + _BOWL_DROP_DZ,
         reach=float(np.linalg.norm(offset)) + _MAX_SLIP,
         close_steps=_BOWL_CLOSE_STEPS,
-        pull=_BOWL_PULLS.get(where),
+        pull=_DRAWER_PULL if where == _DRAWER else None,
+        lift_speed=_BOWL_LIFT_SPEED,
     )
 
 

@@ -1,8 +1,10 @@
-"""The libero_object scripted expert (pave_core.sim.libero_experts): scripted episodes succeed.
+"""The LIBERO scripted experts (pave_core.sim.libero_experts): scripted episodes succeed.
 
 The full measurement (10 tasks x 50 episodes, both splits) is benchmarks/bench_libero_experts.py;
 here one task, cameras off (rendering does not change the physics). libero_object.1 (cream
 cheese) is the hardest grasp: a flat box taken with the fingers turned, next to a tall neighbour.
+libero_spatial: two fixed init states each of the task whose grasp side is not the robot's
+(libero_spatial.0) and the drawer task (libero_spatial.4).
 """
 
 import numpy as np
@@ -13,7 +15,12 @@ pytest.importorskip("libero", reason="LIBERO not installed (the 'libero' extra)"
 from pave_core.episodes.splits import init_state_ids  # noqa: E402
 from pave_core.sim.experts import finger_axis_angle  # noqa: E402
 from pave_core.sim.families import make_expert  # noqa: E402
-from pave_core.sim.libero_experts import GRASPS, libero_object_name  # noqa: E402
+from pave_core.sim.libero_experts import (  # noqa: E402
+    BOWL_SIDES,
+    GRASPS,
+    libero_object_name,
+    libero_spatial_where,
+)
 from pave_core.sim.tasks import get_task, task_names  # noqa: E402
 
 pytestmark = pytest.mark.sim
@@ -29,9 +36,9 @@ def env():
         yield e
 
 
-def run_episode(env, init_id):
+def run_episode(env, init_id, task=TASK):
     """One expert episode to success or the step limit: (success, actions, pad angle at grasp)."""
-    expert = make_expert(TASK)
+    expert = make_expert(task)
     obs = env.reset(init_id)
     expert.reset(obs)
     actions, pads = [], None
@@ -94,7 +101,35 @@ def test_every_libero_object_task_has_a_grasp():
 
 
 def test_other_suites_and_bad_names_refused():
-    with pytest.raises(NotImplementedError, match="libero_spatial.0"):
-        make_expert("libero_spatial.0")
+    with pytest.raises(NotImplementedError, match="libero_goal.0.*libero_spatial and libero_object only"):
+        make_expert("libero_goal.0")
+    with pytest.raises(NotImplementedError, match="libero_spatial_swap.0"):
+        make_expert("libero_spatial_swap.0")  # a LIBERO-PRO variant: another layout, no expert
     with pytest.raises(ValueError, match="pick_up_the_bowl"):
         libero_object_name("pick_up_the_bowl")
+    with pytest.raises(ValueError, match="pick_up_the_black_bowl_on_the_floor"):
+        libero_spatial_where("pick_up_the_black_bowl_on_the_floor_and_place_it_on_the_plate")
+
+
+def test_every_libero_spatial_task_has_a_grasp_side():
+    names = [t for t in task_names() if get_task(t).suite == "libero_spatial"]
+    assert len(names) == 10
+    assert sorted(libero_spatial_where(get_task(t).env_name) for t in names) == sorted(BOWL_SIDES)
+    assert make_expert("libero_spatial.4").task == "libero_spatial.4"
+
+
+@pytest.mark.parametrize("task", ["libero_spatial.0", "libero_spatial.4"])
+def test_spatial_expert_succeeds_on_fixed_states(task):
+    # LIBERO's fixed init states 0 and 1 (the expert was tuned on dev placements); the full
+    # measurement is bench_libero_experts.py --suite libero_spatial.
+    from pave_core.sim.families import make_env
+
+    with make_env(task, render=False) as env:
+        ids = init_state_ids("heldout", 2)
+        runs = [run_episode(env, i, task) for i in ids]
+        for init_id, (ok, actions, _) in zip(ids, runs):
+            assert ok, f"{task} expert failed on fixed init state {init_id}"
+            assert len(actions) <= get_task(task).horizon == 220
+            assert np.all(np.abs(actions) <= 1.0) and np.all(actions[:, 3:5] == 0.0)
+        # deterministic: the same state, the same actions
+        np.testing.assert_array_equal(run_episode(env, ids[0], task)[1], runs[0][1])
