@@ -1,4 +1,5 @@
-"""Scripted expert for LIBERO's libero_object suite: pick the named object, drop it in the basket.
+"""Scripted experts for LIBERO's libero_object suite (pick the named object, drop it in the basket)
+and libero_spatial suite (pick up the black bowl somewhere, place it on the plate).
 
 The ten libero_object tasks ("pick up the X and place it in the basket") share one scene layout:
 the robot stands on the floor, the target object starts in a 5 cm square region in front of it
@@ -18,6 +19,16 @@ not from the simulator: LIBERO places each libero_object object with a fixed ori
 samplers' ``rotation`` is a single angle), so the narrow side's direction is a property of the
 object. Everything is a pure function of the observations since ``reset``, so episodes are
 deterministic.
+
+libero_spatial's ten tasks share one table scene (a ramekin, a cookie box, a plate, a wooden
+cabinet, a flat stove and two black bowls); the bowl to move is the first object of interest, the
+plate the second. LIBERO's goal is ``(On akita_black_bowl_1 plate_1)``: the plate's
+``check_ontop``, i.e. the bowl in contact with the plate, its origin within 0.03 m of the plate's
+in xy and not below the plate's origin. The bowl (0.108 m across) is wider than the Panda's 0.08 m
+opening, so :func:`libero_spatial_expert` takes its rim, one finger inside, one outside, on a side
+that depends on the task (:data:`BOWL_SIDES`), and runs the same phases (:func:`_pick_place_expert`)
+with the bowl's heights; from the top drawer it first drags the bowl out from under the cabinet's
+top (a ``pull`` phase).
 """
 
 from __future__ import annotations
