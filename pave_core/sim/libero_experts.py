@@ -124,7 +124,15 @@ GRASPS: dict[str, Grasp] = {
     "chocolate_pudding": Grasp(bottom=0.013, top=0.014, fingers=_ACROSS_BOX),
 }
 
-_TASK_RE = re.compile(r"^pick_up_the_(?P<obj>[a-z_]+?)_and_place_it_in_the_basket$")
+_TASK_RE = re.compile(r"^pick_up_the_(?P<key>[a-z_]+?)_and_place_it_in_the_basket$")
+
+
+def _task_key(pattern: re.Pattern, libero_task: str, known: dict, suite: str, what: str) -> str:
+    """The ``key`` group of ``pattern`` in a LIBERO task name, if ``known`` has an entry for it."""
+    match = pattern.match(libero_task)
+    if match is None or match["key"] not in known:
+        raise ValueError(f"no {suite} expert for LIBERO task {libero_task!r}; known {what}: {', '.join(known)}")
+    return match["key"]
 
 
 def libero_object_name(libero_task: str) -> str:
@@ -134,13 +142,7 @@ def libero_object_name(libero_task: str) -> str:
         ValueError: for a name that is not a libero_object pick-and-place task, or an object
             without an entry in :data:`GRASPS`.
     """
-    match = _TASK_RE.match(libero_task)
-    if match is None or match["obj"] not in GRASPS:
-        raise ValueError(
-            f"no libero_object expert for LIBERO task {libero_task!r}; known objects: "
-            f"{', '.join(GRASPS)}"
-        )
-    return match["obj"]
+    return _task_key(_TASK_RE, libero_task, GRASPS, "libero_object", "objects")
 
 
 def _obj(obs: Observation) -> np.ndarray:
@@ -313,7 +315,7 @@ BOWL_SIDES: dict[str, float] = {
     "next_to_the_plate": _ROBOT_SIDE,
     "on_the_wooden_cabinet": _ROBOT_SIDE,
 }
-_SPATIAL_RE = re.compile(r"^pick_up_the_black_bowl_(?P<where>[a-z_]+?)_and_place_it_on_the_plate$")
+_SPATIAL_RE = re.compile(r"^pick_up_the_black_bowl_(?P<key>[a-z_]+?)_and_place_it_on_the_plate$")
 
 
 def libero_spatial_where(libero_task: str) -> str:
@@ -322,13 +324,7 @@ def libero_spatial_where(libero_task: str) -> str:
     Raises:
         ValueError: for a name that is not one of libero_spatial's ten tasks.
     """
-    match = _SPATIAL_RE.match(libero_task)
-    if match is None or match["where"] not in BOWL_SIDES:
-        raise ValueError(
-            f"no libero_spatial expert for LIBERO task {libero_task!r}; known bowl places: "
-            f"{', '.join(BOWL_SIDES)}"
-        )
-    return match["where"]
+    return _task_key(_SPATIAL_RE, libero_task, BOWL_SIDES, "libero_spatial", "bowl places")
 
 
 def _plate(obs: Observation) -> np.ndarray:

@@ -182,8 +182,8 @@ def released_encoder_state(checkpoint: str | Path) -> dict[str, Tensor]:
                          f"{', '.join(CHECKPOINT_ENCODER_KEYS)})")
     state = {}
     for name, tensor in raw[key].items():
-        while name.startswith(_KEY_PREFIXES):
-            name = name.removeprefix("module.").removeprefix("backbone.")
+        while name.startswith(_KEY_PREFIXES):  # each prefix is one dot-ended segment, in either order
+            name = name.split(".", 1)[1]
         state[name] = tensor
     return state
 
