@@ -42,6 +42,14 @@ class PairedDifference:
         return self.mean / self.se if math.isfinite(self.se) and self.se > 1e-9 else float("nan")
 
 
+def seed_clusters(keys: Collection[tuple]) -> dict[tuple, Hashable] | None:
+    """The seed (a key's first element) as each key's cluster for ``paired_difference``; None (every
+    pair its own cluster, the states-paired error) when the keys come from one seed, where clusters
+    by seed would be a single cluster with no error at all."""
+    seeds = {k: k[0] for k in keys}
+    return seeds if len(set(seeds.values())) > 1 else None
+
+
 def _cr1(cluster_sums: Collection[float], n: int) -> float:
     """CR1 standard error of a mean of n values from their clusters' sums of deviations."""
     g = len(cluster_sums)

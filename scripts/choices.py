@@ -29,11 +29,11 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from pave_core.artifacts import open_artifact, write_bytes_atomic  # noqa: E402
+from pave_core.artifacts import open_artifact  # noqa: E402
 from pave_core.sim.behaviour import BEHAVIOURS  # noqa: E402
-from pave_core.stats import paired_difference  # noqa: E402
+from pave_core.stats import paired_difference, seed_clusters  # noqa: E402
 
-from docblocks import write_block  # noqa: E402  (scripts/ is on the path when run as a script)
+from docblocks import add_entry, write_block  # noqa: E402  (scripts/ is on the path when run as a script)
 
 CONDITIONS = ("positive", "null", "negative")
 MANIFEST = "manifest.parquet"
@@ -105,14 +105,8 @@ def _pooled(by_seed: dict[int, dict], arm: str) -> dict[tuple[int, str], list]:
     return {(seed, state): episode for seed, entry in by_seed.items() for state, episode in entry["arms"][arm].items()}
 
 
-def _clusters(keys) -> dict | None:
-    """Seeds as clusters; from one seed, every state its own (the states-paired error)."""
-    seeds = {k: k[0] for k in keys}
-    return seeds if len(set(seeds.values())) > 1 else None
-
-
 def _difference(a: dict, b: dict, value) -> str:
-    d = paired_difference({k: value(v) for k, v in a.items()}, {k: value(v) for k, v in b.items()}, _clusters(a))
+    d = paired_difference({k: value(v) for k, v in a.items()}, {k: value(v) for k, v in b.items()}, seed_clusters(a))
     se = "—" if d.se != d.se else f"{100 * d.se:.1f}"
     return f"{100 * d.mean:+.1f} ± {se}"
 
@@ -171,7 +165,7 @@ def comparison_table(entries: dict, comparisons: list[tuple[str, str]]) -> str:
             shared = set(a) & set(b)
             a, b = {k: a[k] for k in shared}, {k: b[k] for k in shared}
             both = {k for k in shared if a[k][0] and b[k][0]}
-            steps = paired_difference({k: a[k][1] for k in both}, {k: b[k][1] for k in both}, _clusters(both)) \
+            steps = paired_difference({k: a[k][1] for k in both}, {k: b[k][1] for k in both}, seed_clusters(both)) \
                 if both else None
             steps_cell = "—" if steps is None else \
                 f"{steps.pairs}, {steps.mean:+.1f} ± {'—' if steps.se != steps.se else f'{steps.se:.1f}'}"
@@ -214,10 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--block")
     args = parser.parse_args(argv)
     if args.command == "snapshot":
-        entries = json.loads(args.into.read_text()) if args.into.is_file() else {}
-        entry = snapshot(args.workspace)
-        entries[f"{args.name}@s{entry['seed']}"] = entry
-        write_bytes_atomic(args.into, (json.dumps(entries, indent=1, sort_keys=True) + "\n").encode())
+        add_entry(args.into, args.name, snapshot(args.workspace))
         return 0
     entries = {key: entry for source in args.sources for key, entry in json.loads(source.read_text()).items()}
     body = behaviour_table(entries) + "\n\nLabels of round 1 (rollout chunks the critic or the oracle ranked):\n\n" \

@@ -12,9 +12,12 @@ block's command and fail when a table no longer matches what its command writes.
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 from pathlib import Path
+
+from pave_core.artifacts import write_bytes_atomic
 
 _BLOCK = re.compile(r"<!-- BEGIN generated:(?P<name>[\w.-]+) -->\n(?P<body>.*?)<!-- END generated:(?P=name) -->",
                     re.DOTALL)
@@ -44,3 +47,11 @@ def write_block(path: Path, name: str, command: list[str], body: str) -> None:
         raise SystemExit(f"error: {path}: no block {name!r} (add '<!-- BEGIN generated:{name} -->' and "
                          f"'<!-- END generated:{name} -->' where it belongs; found: {', '.join(found) or 'none'})")
     path.write_text(text.replace(found[name], block(name, command, body)))
+
+
+def add_entry(into: Path, name: str, entry: dict) -> None:
+    """Add a run's snapshot to the JSON file of entries a block is written from, keyed by its name
+    and seed (``NAME@sSEED``) so a rerun of the same seed replaces its entry and seeds pool by name."""
+    entries = json.loads(into.read_text()) if into.is_file() else {}
+    entries[f"{name}@s{entry['seed']}"] = entry
+    write_bytes_atomic(into, (json.dumps(entries, indent=1, sort_keys=True) + "\n").encode())

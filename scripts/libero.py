@@ -25,12 +25,11 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from pave_core.artifacts import write_bytes_atomic  # noqa: E402
 from pave_core.sim.perturbations import DIMENSIONS  # noqa: E402
 from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS  # noqa: E402
-from pave_core.stats import paired_difference, wilson_interval  # noqa: E402
+from pave_core.stats import paired_difference, seed_clusters, wilson_interval  # noqa: E402
 
-from docblocks import write_block  # noqa: E402  (scripts/ is on the path when run as a script)
+from docblocks import add_entry, write_block  # noqa: E402  (scripts/ is on the path when run as a script)
 
 MANIFEST = "manifest.parquet"
 PUBLISHED = ROOT / "docs" / "data" / "libero-published.json"
@@ -83,16 +82,10 @@ def _flat(by_seed: dict[int, dict[str, dict[str, int]]], keep=lambda task: True)
             if keep(task) for state, won in states.items()}
 
 
-def _clusters(keys) -> dict | None:
-    """Seeds as clusters; from one seed, every episode its own."""
-    seeds = {k: k[0] for k in keys}
-    return seeds if len(set(seeds.values())) > 1 else None
-
-
 def _mean_se(episodes: dict[tuple, int]) -> str:
     if not episodes:
         return "—"
-    d = paired_difference(episodes, dict.fromkeys(episodes, 0), _clusters(episodes))
+    d = paired_difference(episodes, dict.fromkeys(episodes, 0), seed_clusters(episodes))
     return f"{100 * d.mean:.1f} ± {'—' if d.se != d.se else f'{100 * d.se:.1f}'}"
 
 
@@ -144,7 +137,7 @@ def comparison_table(entries: dict, comparisons: list[tuple[str, str]]) -> str:
             shared = sorted(set(a) & set(b))
             if not shared:
                 continue
-            d = paired_difference({k: a[k] for k in shared}, {k: b[k] for k in shared}, _clusters(shared))
+            d = paired_difference({k: a[k] for k in shared}, {k: b[k] for k in shared}, seed_clusters(shared))
             se = "—" if d.se != d.se else f"{100 * d.se:.1f}"
             lines.append(f"| {first} − {second} ({split}) | {d.pairs} | {100 * d.mean:+.1f} ± {se} |")
     return "\n".join(lines)
@@ -201,10 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--block")
     args = parser.parse_args(argv)
     if args.command == "snapshot":
-        entries = json.loads(args.into.read_text()) if args.into.is_file() else {}
-        entry = snapshot(args.workspace)
-        entries[f"{args.name}@s{entry['seed']}"] = entry
-        write_bytes_atomic(args.into, (json.dumps(entries, indent=1, sort_keys=True) + "\n").encode())
+        add_entry(args.into, args.name, snapshot(args.workspace))
         return 0
     entries = {key: entry for source in args.sources for key, entry in json.loads(source.read_text()).items()}
     body = (suite_table(entries) + "\n\nPer task (episodes pooled over seeds; 95% Wilson interval):\n\n"

@@ -2,6 +2,7 @@
 dvc.yaml, each results table from the snapshot it names. A table typed by hand, or one whose
 command or data changed, fails here."""
 
+import json
 import shutil
 import subprocess
 import sys
@@ -11,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
-from docblocks import block, block_command, blocks, write_block  # noqa: E402
+from docblocks import add_entry, block, block_command, blocks, write_block  # noqa: E402
 
 DOCS = ["README.md", "docs/results.md", "docs/experiments.md"]
 GENERATED = [(doc, name) for doc in DOCS if (ROOT / doc).is_file() for name in blocks((ROOT / doc).read_text())]
@@ -42,6 +43,15 @@ def test_block_round_trip(tmp_path):
     write_block(page, "x", ["python", "scripts/t.py", "--write", "p.md"], "| t |")
     assert page.read_text() == "a\n" + block("x", ["python", "scripts/t.py", "--write", "p.md"], "| t |") + "\nb\n"
     assert block_command(blocks(page.read_text())["x"]) == ["python", "scripts/t.py", "--write", "p.md"]
+
+
+def test_a_snapshot_replaces_its_own_seeds_entry_and_keeps_the_others(tmp_path):
+    into = tmp_path / "entries.json"
+    add_entry(into, "pave", {"seed": 0, "success": 0.1})
+    add_entry(into, "pave", {"seed": 1, "success": 0.2})
+    add_entry(into, "pave", {"seed": 0, "success": 0.3})
+    assert json.loads(into.read_text()) == {"pave@s0": {"seed": 0, "success": 0.3},
+                                            "pave@s1": {"seed": 1, "success": 0.2}}
 
 
 def test_the_readme_stays_a_users_page_of_at_most_300_lines():

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from pave_core.stats import paired_difference, wilson_interval
+from pave_core.stats import paired_difference, seed_clusters, wilson_interval
 
 
 def test_wilson_interval_known_values():
@@ -50,3 +50,13 @@ def test_seeds_with_equal_differences_keep_the_states_paired_error():
     # every pair differs by the same amount: no error, no ratio
     same = paired_difference({k: 1.0 for k in a}, b, {k: k[0] for k in a})
     assert same.se == pytest.approx(0.0, abs=1e-12) and math.isnan(same.z)
+
+
+def test_seed_clusters_cluster_by_seed_only_when_there_are_several():
+    keys = [(0, "task", 1), (0, "task", 2), (1, "task", 1)]
+    assert seed_clusters(keys) == {keys[0]: 0, keys[1]: 0, keys[2]: 1}
+    # one seed: every pair its own cluster (the states-paired error), not one cluster without an error
+    one = [(0, "task", 1), (0, "task", 2)]
+    assert seed_clusters(one) is None
+    d = paired_difference({one[0]: 1, one[1]: 0}, {one[0]: 0, one[1]: 0}, seed_clusters(one))
+    assert d.se == pytest.approx(0.5) and d.clusters == 2  # d = 1, 0: sqrt(0.5 / (2 x 1))
