@@ -25,9 +25,12 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from pave_core.artifacts import ARTIFACT_FILE, open_artifact  # noqa: E402
 from pave_core.sim.perturbations import DIMENSIONS  # noqa: E402
 from pave_core.sim.tasks import LIBERO_PRO_DIMENSIONS  # noqa: E402
 from pave_core.stats import paired_difference, seed_clusters, wilson_interval  # noqa: E402
+from stages import evaluate, robustness  # noqa: E402
+from stages.common import stage_params  # noqa: E402
 
 from docblocks import add_entry, write_block  # noqa: E402  (scripts/ is on the path when run as a script)
 
@@ -46,22 +49,35 @@ def _episodes(manifest: Path) -> dict[str, dict[str, int]]:
     return episodes
 
 
+def _made_here(collection: Path, config_hash: str, actor: Path) -> bool:
+    """Whether ``collection`` is finished and was made by this workspace's params from its actor: a
+    copied workspace (a control arm) keeps the original's evaluations until its own stages replace
+    them, and those are not the copy's."""
+    if not (collection / MANIFEST).is_file() or not (actor / ARTIFACT_FILE).is_file():
+        return False
+    made = open_artifact(collection)
+    return made.config_hash == config_hash and [r["hash"] for r in made.meta["inputs"]] == [open_artifact(actor).hash]
+
+
 def snapshot(workspace: Path) -> dict:
     params = yaml.safe_load((workspace / "params.yaml").read_text())
     data = workspace / "data"
-    arms, robustness = {}, {}
+    evaluated = stage_params(workspace / "params.yaml", evaluate.READS)[1]
+    perturbed = stage_params(workspace / "params.yaml", robustness.READS)[1]
+    arms, perturbations = {}, {}
     for arm, round_dir in (("base", data / "r0"), ("round1", data / "r1")):
-        if not (round_dir / "eval" / MANIFEST).is_file():
+        if not _made_here(round_dir / "eval", evaluated, round_dir / "actor"):
             continue
         arms[arm] = _episodes(round_dir / "eval" / MANIFEST)
-        dimensions = sorted(p.parent.name for p in (round_dir / "robustness").glob(f"*/{MANIFEST}"))
+        dimensions = sorted(p.parent.name for p in (round_dir / "robustness").glob(f"*/{MANIFEST}")
+                            if _made_here(p.parent, perturbed, round_dir / "actor"))
         if dimensions:
-            robustness[arm] = {d: _episodes(round_dir / "robustness" / d / MANIFEST) for d in dimensions}
+            perturbations[arm] = {d: _episodes(round_dir / "robustness" / d / MANIFEST) for d in dimensions}
     if not arms:
         raise SystemExit(f"{workspace}: no evaluation found (data/r0/eval/{MANIFEST}); run its evaluate_base stage first")
     return {"seed": params["actor"]["seed"], "split": params["evaluate"]["split"],
             "condition": params["evaluate"]["condition"], "guidance": params["evaluate"]["guidance"],
-            "arms": arms, "robustness": robustness}
+            "arms": arms, "robustness": perturbations}
 
 
 def _suite(task: str) -> str:

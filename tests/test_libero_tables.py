@@ -7,6 +7,11 @@ from pathlib import Path
 
 import polars as pl
 
+from pave_core.artifacts import ArtifactWriter, open_artifact
+from pave_core.config import compose_params_yaml
+from stages import evaluate, robustness
+from stages.common import stage_params
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 spec = importlib.util.spec_from_file_location("libero_results", ROOT / "scripts" / "libero.py")
@@ -72,13 +77,31 @@ def test_published_figures_keep_their_sources():
     assert len(lines) == 2 + len(published["rows"])
 
 
-def test_a_snapshot_reads_a_workspaces_manifests(tmp_path):
-    (tmp_path / "params.yaml").write_text("actor: {seed: 2}\nevaluate: {split: heldout, condition: positive, guidance: 1.0}\n")
+def _artifact(path: Path, kind: str, config_hash: str, inputs=(), manifest: pl.DataFrame | None = None):
+    with ArtifactWriter(path, kind=kind, stage=kind, round=0, config_hash=config_hash, inputs=inputs) as tmp:
+        if manifest is not None:
+            manifest.write_parquet(tmp / "manifest.parquet")
+        else:
+            (tmp / "weights.bin").write_bytes(kind.encode())
+    return open_artifact(path)
+
+
+def test_a_snapshot_takes_the_evaluations_this_workspace_made(tmp_path):
+    (tmp_path / "params.yaml").write_text(compose_params_yaml(ROOT / "conf", ["profile=libero_object", "actor.seed=2"]))
+    evaluated = stage_params(tmp_path / "params.yaml", evaluate.READS)[1]
+    perturbed = stage_params(tmp_path / "params.yaml", robustness.READS)[1]
     frame = pl.DataFrame({"task": ["libero_object.0", "libero_object.0"], "init_state_id": [3_000_001, 3_000_000],
                           "outcome": ["failure", "success"]})
-    for path in ("data/r0/eval", "data/r0/robustness/camera"):
-        (tmp_path / path).mkdir(parents=True)
-        frame.write_parquet(tmp_path / path / "manifest.parquet")
+    data = tmp_path / "data"
+    base = _artifact(data / "r0" / "actor", "actor", "a0")
+    _artifact(data / "r0" / "eval", "collection", evaluated, [base], frame)
+    _artifact(data / "r0" / "robustness" / "camera", "collection", perturbed, [base], frame)
+    # round 1 as a copied workspace keeps it: its actor retrained, the evaluation still the original's
+    original = _artifact(tmp_path / "original-actor", "actor", "a1")
+    _artifact(data / "r1" / "actor", "actor", "a1-control")
+    _artifact(data / "r1" / "eval", "collection", evaluated, [original], frame)
+    # and a robustness collection of other params (another strength) is not this workspace's either
+    _artifact(data / "r0" / "robustness" / "lighting", "collection", "other", [base], frame)
     entry = libero.snapshot(tmp_path)
     assert entry["seed"] == 2 and list(entry["arms"]) == ["base"]
     assert entry["arms"]["base"] == {"libero_object.0": {"3000000": 1, "3000001": 0}}
