@@ -18,7 +18,8 @@ model:
   encoder_image_size: 112
 
 collect_demo:
-  # the scripted expert solves 98-100% of fresh placements (docs/libero_experts.md)
+  # the scripted expert solved 98-100% of fresh placements (docs/libero_experts.md; measured before
+  # sampled placements had LIBERO's arm noise)
   episodes_per_task: 20
 
 actor:
