@@ -350,7 +350,7 @@ class LiberoEnv(SimEnv):
                     # robosuite's default Panda composite config, OSC_POSE arm (LIBERO's choice)
                     controller="OSC_POSE",
                     # LIBERO's fixed init states were placed with robosuite's default arm noise
-                    # (Gaussian, 0.02 rad on each joint: their joints' std is 0.018-0.023 in every
+                    # (Gaussian, 0.02 rad on each joint: their joints' std is 0.017-0.023 in every
                     # suite), while ControlEnv's default is none: without it every sampled placement
                     # (demonstrations, rollouts, dev) would start the arm at one pose the held-out
                     # states never use. A fixed state overwrites the arm with its own.
