@@ -49,14 +49,14 @@ def _episodes(manifest: Path) -> dict[str, dict[str, int]]:
     return episodes
 
 
-def _made_here(collection: Path, config_hash: str, actor: Path) -> bool:
+def _made_here(collection: Path, config_hash: str, actor_hash: str | None) -> bool:
     """Whether ``collection`` is finished and was made by this workspace's params from its actor: a
     copied workspace (a control arm) keeps the original's evaluations until its own stages replace
     them, and those are not the copy's."""
-    if not (collection / MANIFEST).is_file() or not (actor / ARTIFACT_FILE).is_file():
+    if actor_hash is None or not (collection / MANIFEST).is_file():
         return False
     made = open_artifact(collection)
-    return made.config_hash == config_hash and [r["hash"] for r in made.meta["inputs"]] == [open_artifact(actor).hash]
+    return made.config_hash == config_hash and [r["hash"] for r in made.meta["inputs"]] == [actor_hash]
 
 
 def snapshot(workspace: Path) -> dict:
@@ -66,11 +66,13 @@ def snapshot(workspace: Path) -> dict:
     perturbed = stage_params(workspace / "params.yaml", robustness.READS)[1]
     arms, perturbations = {}, {}
     for arm, round_dir in (("base", data / "r0"), ("round1", data / "r1")):
-        if not _made_here(round_dir / "eval", evaluated, round_dir / "actor"):
+        actor = round_dir / "actor"
+        actor_hash = open_artifact(actor).hash if (actor / ARTIFACT_FILE).is_file() else None
+        if not _made_here(round_dir / "eval", evaluated, actor_hash):
             continue
         arms[arm] = _episodes(round_dir / "eval" / MANIFEST)
         dimensions = sorted(p.parent.name for p in (round_dir / "robustness").glob(f"*/{MANIFEST}")
-                            if _made_here(p.parent, perturbed, round_dir / "actor"))
+                            if _made_here(p.parent, perturbed, actor_hash))
         if dimensions:
             perturbations[arm] = {d: _episodes(round_dir / "robustness" / d / MANIFEST) for d in dimensions}
     if not arms:

@@ -192,12 +192,12 @@ def test_sampled_placements_differ_from_every_fixed_state(env):
 def test_sampled_placements_start_the_arm_as_noisily_as_liberos_fixed_states(env):
     from pave_core.sim.libero import fixed_init_states
 
-    joints = env.raw.robots[0]._ref_joint_pos_indexes
-    fixed = fixed_init_states("libero_object", 0)[:, [1 + j for j in joints]]  # (50, 7) arm joints
+    joints = [1 + j for j in env.raw.robots[0]._ref_joint_pos_indexes]  # flattened state: time, then qpos
+    fixed = fixed_init_states("libero_object", 0)[:, joints]  # (50, 7) arm joints
     sampled = []
     for init_id in init_state_ids("dev", 12):
         env.reset(init_id)
-        sampled.append(env.initial_state[[1 + j for j in joints]])
+        sampled.append(env.initial_state[joints])
     sampled = np.array(sampled)
     # both around the same home pose with about 0.02 rad on every joint (robosuite's default noise)
     assert np.abs(sampled.mean(0) - fixed.mean(0)).max() < 0.02
