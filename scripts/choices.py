@@ -24,13 +24,15 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from pave_core.artifacts import open_artifact  # noqa: E402
-from pave_core.sim.behaviour import BEHAVIOURS  # noqa: E402
+from pave_core.episodes.mcap_episode import read_episode  # noqa: E402
+from pave_core.sim.behaviour import BEHAVIOURS, first_grasp  # noqa: E402
 from pave_core.stats import paired_difference, seed_clusters  # noqa: E402
 
 from docblocks import add_entry, write_block  # noqa: E402  (scripts/ is on the path when run as a script)
@@ -54,6 +56,19 @@ def _mix(manifest: Path, column: str) -> dict[str, dict[str, float]]:
     return {row[column]: {"share": round(row["n"] / frame.height, 4), "success": round(row["won"], 4)}
             for row in frame.group_by(column).agg(n=pl.len(), won=(pl.col("outcome") == "success").mean())
             .sort(column).iter_rows(named=True)}
+
+
+def _grasps(collection: Path, column: str) -> dict[str, list[list[float]]]:
+    """"<strategy or behaviour> <outcome>" -> each episode's first grasp: [lateral miss, height above
+    the object's start], mm (an episode that never closed the gripper is left out)."""
+    grasps: dict[str, list[list[float]]] = {}
+    for row in pl.read_parquet(collection / MANIFEST, columns=[column, "outcome", "file"]).iter_rows(named=True):
+        episode = read_episode(collection / row["file"])
+        grasp = first_grasp(episode.proprio[:, :3], episode.object_pos, episode.actions)
+        if grasp is not None:
+            grasps.setdefault(f"{row[column]} {row['outcome']}", []).append(
+                [round(1000 * grasp.lateral, 1), round(1000 * grasp.height, 1)])
+    return dict(sorted(grasps.items()))
 
 
 def snapshot(workspace: Path) -> dict:
@@ -85,6 +100,7 @@ def snapshot(workspace: Path) -> dict:
             "rollouts": _mix(data / "r1" / "rollouts" / MANIFEST, "behaviour"),
             "labels": {key: measured.get(key) for key in ("positive_share_by_behaviour", "auc_advantage_in_sample_direct",
                                                            "auc_advantage_cross_fit_direct")},
+            "grasps": {"demos": _grasps(data / "demo", "strategy"), "rollouts": _grasps(data / "r1" / "rollouts", "behaviour")},
             "arms": arms}
 
 
@@ -192,6 +208,28 @@ def labels_table(entries: dict) -> str:
     return "\n".join(lines)
 
 
+def grasps_table(entries: dict) -> str:
+    """Where the first grasp landed, by the demonstrations' strategy and the base actor's rollouts'
+    behaviour and outcome: one row per seed (a seed's runs share its demonstrations and base rollouts)."""
+    lines = ["| seed (entry) | episodes | strategy or behaviour, outcome | n | lateral miss, mm: median (90th pct.) | "
+             "height above the object's start, mm: median |", "|---|---|---|---|---|---|"]
+    by_seed = {}
+    for key, entry in sorted(entries.items()):
+        if "grasps" in entry:
+            by_seed.setdefault(entry["seed"], (key, entry["grasps"]))
+    shared_demos = len({json.dumps(grasps["demos"]) for _, grasps in by_seed.values()}) == 1
+    for i, (seed, (key, grasps)) in enumerate(sorted(by_seed.items())):
+        sources = [("rollouts", "base actor's round-1 rollouts")]
+        if not shared_demos or i == 0:
+            sources.insert(0, ("demos", "demonstrations" + (" (every seed's)" if shared_demos else "")))
+        for source, label in sources:
+            for group, values in grasps[source].items():
+                lateral, height = np.array(values).T
+                lines.append(f"| {seed} ({key}) | {label} | {group} | {len(values)} | "
+                             f"{np.median(lateral):.0f} ({np.percentile(lateral, 90):.0f}) | {np.median(height):.0f} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -213,6 +251,8 @@ def main(argv: list[str] | None = None) -> int:
     entries = {key: entry for source in args.sources for key, entry in json.loads(source.read_text()).items()}
     body = behaviour_table(entries) + "\n\nLabels of round 1 (rollout chunks the critic or the oracle ranked):\n\n" \
         + labels_table(entries)
+    if any("grasps" in entry for entry in entries.values()):
+        body += "\n\nWhere the first grasp landed (the hand when the gripper first closed):\n\n" + grasps_table(entries)
     if args.compare:
         body += "\n\nRuns against each other, paired on (seed, state):\n\n" \
             + comparison_table(entries, [tuple(pair) for pair in args.compare])

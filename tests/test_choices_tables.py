@@ -60,3 +60,14 @@ def test_a_run_without_the_base_actor_s_evaluation_has_no_base_rows():
     lines = choices.behaviour_table({"oracle-w3@s0": entry}).splitlines()
     assert any(line.startswith("| | | round 1, positive | 2 | 100.0 |") for line in lines)
     assert not any("base actor |" in line or "− base actor" in line for line in lines)
+
+
+def test_first_grasps_by_group_show_shared_demonstrations_once():
+    demos = {"direct success": [[1.0, -4.0], [1.0, -4.0]]}
+    entries = {f"oracle@s{seed}": {**_entry(seed, [], []), "grasps": {
+        "demos": demos, "rollouts": {"direct failure": [[10.0, 2.0], [20.0, 4.0], [30.0, 6.0]]}}} for seed in (0, 1)}
+    rows = choices.grasps_table(entries).splitlines()
+    assert rows[2] == "| 0 (oracle@s0) | demonstrations (every seed's) | direct success | 2 | 1 (1) | -4 |"
+    # median 20; 90th percentile by linear interpolation: 20 + 0.8 * 10 = 28
+    assert rows[3] == "| 0 (oracle@s0) | base actor's round-1 rollouts | direct failure | 3 | 20 (28) | 4 |"
+    assert rows[4].startswith("| 1 (oracle@s1) | base actor's round-1 rollouts |") and len(rows) == 5

@@ -26,8 +26,8 @@ import numpy as np
 
 from pave_core.sim.tasks import get_task
 
-__all__ = ["ALIGN_RADIUS", "BEHAVIOURS", "DETOUR_EXCURSION", "DETOUR_RISE", "LOW_HEIGHT", "ExpertEpisode",
-           "classify_behaviour", "episode_behaviour", "expert_episode"]
+__all__ = ["ALIGN_RADIUS", "BEHAVIOURS", "DETOUR_EXCURSION", "DETOUR_RISE", "LOW_HEIGHT", "ExpertEpisode", "FirstGrasp",
+           "classify_behaviour", "episode_behaviour", "expert_episode", "first_grasp"]
 
 BEHAVIOURS = ("direct", "detour", "hasty", "other")
 # The detour's pass goes 0.15 m aside and 0.05 m up; the direct and hasty experts never rise above
@@ -49,13 +49,35 @@ def _distance_to_segment(points: np.ndarray, start: np.ndarray, end: np.ndarray)
     return np.linalg.norm(points - (start + along[:, None] * direction), axis=1)
 
 
+@dataclass(frozen=True)
+class FirstGrasp:
+    """Where the hand was when an episode first closed the gripper: what decides a grasp's fate
+    (the direct expert closes within 8 mm of the object's centre, the hasty one up to 3 cm from it)."""
+
+    step: int  # the first step whose gripper command closes (action[6] > 0)
+    lateral: float  # m: the hand's horizontal distance from the grasped object then
+    height: float  # m: the hand's height above the object's starting height then
+
+
+def first_grasp(eef_pos: np.ndarray, object_pos: np.ndarray, actions: np.ndarray) -> FirstGrasp | None:
+    """The first grasp of one episode (arrays as :func:`classify_behaviour` takes them); None if the
+    gripper never closed."""
+    closing = np.flatnonzero(np.asarray(actions)[:, 6] > 0)
+    if len(closing) == 0:
+        return None
+    step = int(closing[0])
+    eef, target = np.asarray(eef_pos, np.float64), np.asarray(object_pos, np.float64)[:, :3]
+    return FirstGrasp(step, float(np.linalg.norm(eef[step, :2] - target[step, :2])),
+                      float(eef[step, 2] - target[0, 2]))
+
+
 def classify_behaviour(eef_pos: np.ndarray, object_pos: np.ndarray, actions: np.ndarray) -> str:
     """The strategy (:data:`BEHAVIOURS`) of one episode from its L+1 end-effector positions (L+1, 3),
     object positions (L+1, >= 3; the grasped object's first) and L actions (L, 7)."""
-    closing = np.flatnonzero(np.asarray(actions)[:, 6] > 0)
-    if len(closing) == 0:
+    grasp = first_grasp(eef_pos, object_pos, actions)
+    if grasp is None:
         return "other"
-    approach = slice(0, closing[0] + 1)
+    approach = slice(0, grasp.step + 1)
     eef, target = np.asarray(eef_pos, np.float64)[approach], np.asarray(object_pos, np.float64)[approach, :3]
     far = np.linalg.norm(eef[:, :2] - target[:, :2], axis=1) > ALIGN_RADIUS
     low = eef[:, 2] < target[0, 2] + LOW_HEIGHT
@@ -66,7 +88,7 @@ def classify_behaviour(eef_pos: np.ndarray, object_pos: np.ndarray, actions: np.
         return "other"
     if detour or hasty:
         return "detour" if detour else "hasty"
-    return "direct" if low[-1] and not far[-1] else "other"
+    return "direct" if grasp.height < LOW_HEIGHT and grasp.lateral <= ALIGN_RADIUS else "other"
 
 
 def episode_behaviour(task: str, eef_pos: np.ndarray, object_pos: np.ndarray, actions: np.ndarray) -> str | None:

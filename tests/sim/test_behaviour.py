@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pave_core.sim.behaviour import classify_behaviour, episode_behaviour
+from pave_core.sim.behaviour import classify_behaviour, episode_behaviour, first_grasp
 
 CUBE = np.array([0.0, 0.0, 0.83])
 START = np.array([-0.1, 0.0, 1.0])
@@ -34,6 +34,17 @@ def test_detour_strays_sideways_first():
 def test_hasty_comes_low_far_from_the_object():
     low = np.array([-0.1, 0.0, CUBE[2] + 0.015])
     assert classify_behaviour(*_trajectory(low, CUBE + [-0.02, 0, 0.015])) == "hasty"
+
+
+def test_first_grasp_is_where_the_hand_was_when_the_gripper_first_closed():
+    eef, objects, actions = _trajectory(np.array([-0.1, 0.0, CUBE[2] + 0.015]), CUBE + [-0.02, 0, 0.015])
+    grasp = first_grasp(eef, objects, actions)
+    assert (grasp.step, grasp.lateral, grasp.height) == (len(actions) - 5, pytest.approx(0.02), pytest.approx(0.015))
+    pushed = objects.copy()
+    pushed[grasp.step:, 0] -= 0.02  # pushed under the hand as it closed: lateral from where the object is then
+    assert first_grasp(eef, pushed, actions).lateral == pytest.approx(0.0, abs=1e-9)
+    actions[:, 6] = -1.0
+    assert first_grasp(eef, objects, actions) is None
 
 
 def test_a_small_bend_or_a_low_push_aside_is_not_a_detour():
