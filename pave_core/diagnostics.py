@@ -150,12 +150,16 @@ def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str],
     return result
 
 
-def at_most_per_group(groups: np.ndarray, cap: int, seed: int) -> np.ndarray:
+def at_most_per_group(groups: np.ndarray, cap: int, seed: int, total: int | None = None) -> np.ndarray:
     """Sorted indices into ``groups`` that keep every entry of a group of at most ``cap`` and
     ``cap`` entries drawn with ``seed`` of a larger one: condition_use's means need hundreds of
-    chunks per stratum and label, not the tens of thousands of a 3-task run's demonstrations."""
+    chunks per stratum and label, not the tens of thousands of a 3-task run's demonstrations.
+    ``total`` lowers ``cap`` to an equal share of that many (at least 1 per group), so a
+    10-task suite costs what 3 tasks do."""
     groups, rng = np.asarray(groups), np.random.default_rng(seed)
     kept = [np.flatnonzero(groups == group) for group in sorted(set(groups.tolist()))]
+    if total is not None and kept:
+        cap = min(cap, max(1, total // len(kept)))
     kept = [members if len(members) <= cap else rng.choice(members, cap, replace=False) for members in kept]
     return np.sort(np.concatenate(kept)) if kept else np.zeros(0, dtype=np.int64)
 

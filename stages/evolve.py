@@ -39,6 +39,9 @@ CONDITION_USE_DRAWS = 2  # (noise, tau) draws averaged per chunk: ~1 min per rou
 # labelled chunks measured per stratum and label at most: all 35,102 of the default's round 1 took
 # about 15 min after its actor's 27 min of training on 2 cores, 1000 each 3.6 min, flip gains within their SEs
 CONDITION_USE_CHUNKS = 1000
+# and in all: the default's 9 strata and labels stay at 1000 each; LIBERO-Object's 30 at 1000 took
+# over 7 min after 27 min of training, at 400 each they take what the default's do
+CONDITION_USE_TOTAL = 12_000
 
 
 def round_inputs(round: int, data_root: Path) -> tuple[Artifact, Artifact, Artifact, Artifact]:
@@ -75,7 +78,7 @@ def training_parts(demos: Artifact, labels_artifact: Artifact, pool: Artifact, d
 def measure_condition_use(round: int, data_root: Path, draws: int = CONDITION_USE_DRAWS, seed: int = 0,
                           device: str = "cpu", chunks: int = CONDITION_USE_CHUNKS) -> dict:
     """Round ``round``'s actor and the base actor on the labelled chunks of the round's training
-    set, at most ``chunks`` per stratum and label (drawn with ``seed``): loss under own / flipped /
+    set, at most ``chunks`` per stratum and label and CONDITION_USE_TOTAL in all (drawn with ``seed``): loss under own / flipped /
     null condition per stratum and label (condition_use)."""
     demos, base, labels, pool = round_inputs(round, data_root)
     actor_artifact = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
@@ -88,11 +91,12 @@ def measure_condition_use(round: int, data_root: Path, draws: int = CONDITION_US
     conditions = np.asarray(data.conditions)
     labelled = np.flatnonzero(np.isin(conditions, ["positive", "negative"]))
     strata = np.char.add(np.char.add(data.groups[labelled].astype(str), "/"), data.tasks[labelled].astype(str))
-    kept = at_most_per_group(np.char.add(np.char.add(strata, "/"), conditions[labelled]), chunks, seed)
+    kept = at_most_per_group(np.char.add(np.char.add(strata, "/"), conditions[labelled]), chunks, seed,
+                             CONDITION_USE_TOTAL)
     rows, strata = labelled[kept], strata[kept]
     starts = np.array([episode_start(e) for e in data.episodes[rows]])  # attempts of one start: one cluster
     result = {"round": round, "labels": labels.hash, "draws": draws, "seed": seed, "device": str(device),
-              "chunks_per_stratum_and_label": chunks}
+              "chunks_per_stratum_and_label": chunks, "chunks_in_all_at_most": CONDITION_USE_TOTAL}
     chunks, masks = data.chunks[rows].numpy(), data.chunk_mask[rows].numpy()
     reader = {stratum: label_reader_flip_gain(chunks[strata == stratum], masks[strata == stratum],
                                               conditions[rows][strata == stratum]) for stratum in set(strata.tolist())}

@@ -113,6 +113,10 @@ def test_condition_use_measures_at_most_cap_chunks_of_each_group():
     assert list(at_most_per_group(groups, cap=3, seed=0)) == list(kept)  # the seed decides the draw
     assert list(at_most_per_group(groups, cap=6, seed=0)) == list(range(8))
     assert len(at_most_per_group(np.array([], dtype=str), cap=3, seed=0)) == 0
+    # 7 in all over 2 groups: 3 each; the group of 2 stays whole, and no group goes below 1
+    shared = at_most_per_group(groups, cap=6, seed=0, total=7).tolist()
+    assert len(shared) == 5 and {5, 6} <= set(shared)
+    assert len(at_most_per_group(groups, cap=6, seed=0, total=1)) == 2
 
 
 def test_within_start_auc_ranks_attempts_of_one_start_only():
