@@ -366,7 +366,19 @@ class LiberoEnv(SimEnv):
                 )
         finally:
             np.random.set_state(saved)
-        return self._wrapper.env
+        env = self._wrapper.env
+        # LIBERO places an object on or in a fixture (libero_spatial.7's bowl on the stove, .4's in
+        # the drawer) at the fixture's sampled position plus the fixture site's position in the sim as
+        # it stands, which LIBERO's hard reset rebuilds from the XML (every fixture at its XML pose,
+        # the origin) but our soft one leaves where the last placement put it: the offset counts
+        # twice (the stove's bowl 0.3 m beside the stove and 0.9 m up). Each sampled reset therefore
+        # puts the fixtures back at their XML pose first (_reset_sampled).
+        import mujoco
+
+        home = mujoco.MjModel.from_xml_string(env.model.get_xml())
+        roots = [env.sim.model.body_name2id(fixture.root_body) for fixture in env.fixtures_dict.values()]
+        self._fixture_homes = (roots, home.body_pos[roots].copy(), home.body_quat[roots].copy())
+        return env
 
     def _object_reader(self) -> Callable[[], np.ndarray]:
         return _interest_reader(self._env)
@@ -381,19 +393,14 @@ class LiberoEnv(SimEnv):
         k = fixed_state_index(init_state_id)  # raises before touching the sim for offsets >= 50
         env = self._env
         seed = self._seed(init_state_id)
-        # A sampled placement puts some objects relative to a fixture (libero_spatial.4's bowl in the
-        # cabinet's drawer) and reads the fixture where the previous episode left it; placed a second
-        # time from the same seeds, it reads the fixture where this placement put it, so the state
-        # depends on the id alone. A fixed state overwrites the whole placement: once is enough.
-        for _ in range(2 if k is None else 1):
-            env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
-            # LIBERO's placement samplers draw from NumPy's global RNG: seed it for this reset only.
-            saved = np.random.get_state()
-            np.random.seed(seed % 2**32)
-            try:
-                self._reset_sampled()
-            finally:
-                np.random.set_state(saved)
+        env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+        # LIBERO's placement samplers draw from NumPy's global RNG: seed it for this reset only.
+        saved = np.random.get_state()
+        np.random.seed(seed % 2**32)
+        try:
+            self._reset_sampled()
+        finally:
+            np.random.set_state(saved)
         if k is not None:
             state = fixed_init_states(self.spec.suite, self.spec.index)[k]
             env.sim.set_state_from_flattened(state)
@@ -412,8 +419,12 @@ class LiberoEnv(SimEnv):
     def _reset_sampled(self) -> None:
         from robosuite.utils.errors import RandomizationError
 
+        roots, positions, quaternions = self._fixture_homes
         for _ in range(100):  # LIBERO's ControlEnv.reset retries a failed placement (forever)
             try:
+                # as after LIBERO's hard reset, which rebuilds the model (see _build)
+                self._env.sim.model.body_pos[roots] = positions
+                self._env.sim.model.body_quat[roots] = quaternions
                 self._env.reset()
                 return
             except RandomizationError:

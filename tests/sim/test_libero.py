@@ -142,6 +142,21 @@ def test_a_sampled_placement_does_not_depend_on_the_episode_before():
         assert np.array_equal(drawer.initial_state, placed)
 
 
+@pytest.mark.parametrize("task", ["libero_spatial.7", "libero_spatial.4"])  # on the stove, in the drawer
+def test_a_sampled_placement_puts_an_object_on_a_fixture_where_the_fixed_states_do(task):
+    from pave_core.sim.libero import fixed_init_states
+
+    with make_env(task, render=False) as e:
+        bowl = list(e.raw.objects_dict).index("akita_black_bowl_1")
+        fixed = _placements(e, fixed_init_states("libero_spatial", int(task.rsplit(".", 1)[1])))[:, bowl]
+        sampled = []
+        for init_id in init_state_ids("dev", 4):
+            e.reset(init_id)
+            sampled.append(_placements(e, e.initial_state[None])[0, bowl])
+    # the fixture's offset counted twice put .7's bowl 0.4 m beside the stove and 0.9 m up
+    assert np.abs(np.mean(sampled, axis=0) - fixed.mean(axis=0)).max() < 0.01
+
+
 # ---------------------------------------------------------------------- isolation
 def _placements(env, states):
     """(n, objects, 3) free-joint positions of the movable objects in flattened MuJoCo states."""
