@@ -371,7 +371,7 @@ class LiberoEnv(SimEnv):
         # the drawer) at the fixture's sampled position plus the fixture site's position in the sim as
         # it stands, which LIBERO's hard reset rebuilds from the XML (every fixture at its XML pose,
         # the origin) but our soft one leaves where the last placement put it: the offset counts
-        # twice (the stove's bowl 0.3 m beside the stove and 0.9 m up). Each sampled reset therefore
+        # twice (.7's bowl 0.4 m from where LIBERO puts it, 0.9 m up). Each sampled reset therefore
         # puts the fixtures back at their XML pose first (_reset_sampled).
         import mujoco
 
