@@ -100,7 +100,8 @@ def snapshot(workspace: Path) -> dict:
             "rollouts": _mix(data / "r1" / "rollouts" / MANIFEST, "behaviour"),
             "labels": {key: measured.get(key) for key in ("positive_share_by_behaviour", "auc_advantage_in_sample_direct",
                                                            "auc_advantage_cross_fit_direct")},
-            "grasps": {"demos": _grasps(data / "demo", "strategy"), "rollouts": _grasps(data / "r1" / "rollouts", "behaviour")},
+            "grasps": {"demos": _grasps(data / "demo", "strategy"),
+                       "rollouts": _grasps(data / "r1" / "rollouts", "behaviour")},
             "arms": arms}
 
 

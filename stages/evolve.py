@@ -78,8 +78,8 @@ def training_parts(demos: Artifact, labels_artifact: Artifact, pool: Artifact, d
 def measure_condition_use(round: int, data_root: Path, draws: int = CONDITION_USE_DRAWS, seed: int = 0,
                           device: str = "cpu", chunks: int = CONDITION_USE_CHUNKS) -> dict:
     """Round ``round``'s actor and the base actor on the labelled chunks of the round's training
-    set, at most ``chunks`` per stratum and label and CONDITION_USE_TOTAL in all (drawn with ``seed``): loss under own / flipped /
-    null condition per stratum and label (condition_use)."""
+    set, at most ``chunks`` per stratum and label and CONDITION_USE_TOTAL in all (drawn with
+    ``seed``): loss under own / flipped / null condition per stratum and label (condition_use)."""
     demos, base, labels, pool = round_inputs(round, data_root)
     actor_artifact = open_artifact(artifact_dir("actor", round, data_root), kind="actor")
     if labels.hash not in {record["hash"] for record in actor_artifact.meta["inputs"]}:
