@@ -31,9 +31,11 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from pave_core.artifacts import open_artifact  # noqa: E402
+from pave_core.config import SimParams  # noqa: E402
 from pave_core.episodes.mcap_episode import read_episode  # noqa: E402
 from pave_core.sim.behaviour import BEHAVIOURS, first_grasp  # noqa: E402
 from pave_core.stats import paired_difference, seed_clusters  # noqa: E402
+from pave_core.values import episode_rewards, returns_to_go  # noqa: E402
 
 from docblocks import add_entry, write_block  # noqa: E402  (scripts/ is on the path when run as a script)
 
@@ -50,11 +52,17 @@ def _episodes(manifest: Path) -> dict[str, list]:
             for row in frame.iter_rows(named=True)}
 
 
-def _mix(manifest: Path, column: str) -> dict[str, dict[str, float]]:
-    """Each value of ``column`` (strategy or behaviour): its share of the episodes and its success."""
-    frame = pl.read_parquet(manifest, columns=[column, "outcome"])
-    return {row[column]: {"share": round(row["n"] / frame.height, 4), "success": round(row["won"], 4)}
-            for row in frame.group_by(column).agg(n=pl.len(), won=(pl.col("outcome") == "success").mean())
+def _mix(manifest: Path, column: str, horizon: int) -> dict[str, dict[str, float]]:
+    """Each value of ``column`` (strategy or behaviour): its share of the episodes, its success and
+    its mean return from the first step under the paper's reward (eq. 13: -1 a step, a failure a
+    further -``horizon``), the order the critic is asked to find."""
+    frame = pl.read_parquet(manifest, columns=[column, "outcome", "length"]).with_columns(
+        won=pl.col("outcome") == "success")
+    frame = frame.with_columns(G=pl.struct("length", "won").map_elements(
+        lambda row: float(returns_to_go(episode_rewards(row["length"], row["won"], horizon))[0]), return_dtype=pl.Float64))
+    return {row[column]: {"share": round(row["n"] / frame.height, 4), "success": round(row["success"], 4),
+                          "return": round(row["G"], 1)}
+            for row in frame.group_by(column).agg(n=pl.len(), success=pl.col("won").mean(), G=pl.col("G").mean())
             .sort(column).iter_rows(named=True)}
 
 
@@ -93,11 +101,12 @@ def snapshot(workspace: Path) -> dict:
             arms[condition] = _episodes(collection / MANIFEST)
     diagnostics = json.loads((data / "r1" / "diagnostics.json").read_text())
     task = params["sim"]["tasks"][0]
+    horizon = SimParams(**params["sim"]).task_horizon(task)
     measured = diagnostics["tasks"][task]
     return {"seed": params["actor"]["seed"], "split": evaluate["split"], "guidance": evaluate["guidance"],
             "relabel": {k: params["relabel"][k] for k in ("mode", "demo_label")}, "task": task,
-            "demos": _mix(data / "demo" / MANIFEST, "strategy"),
-            "rollouts": _mix(data / "r1" / "rollouts" / MANIFEST, "behaviour"),
+            "demos": _mix(data / "demo" / MANIFEST, "strategy", horizon),
+            "rollouts": _mix(data / "r1" / "rollouts" / MANIFEST, "behaviour", horizon),
             "labels": {key: measured.get(key) for key in ("positive_share_by_behaviour", "auc_advantage_in_sample_direct",
                                                            "auc_advantage_cross_fit_direct")},
             "grasps": {"demos": _grasps(data / "demo", "strategy"),
@@ -193,7 +202,7 @@ def comparison_table(entries: dict, comparisons: list[tuple[str, str]]) -> str:
 
 def labels_table(entries: dict) -> str:
     lines = ["| run | seed | relabel | demos | round-1 rollouts, direct / detour / hasty / other: % of episodes "
-             "(% successful) | rollout chunks labelled positive, direct / detour / hasty / other | "
+             "(% successful; mean return, eq. 13) | rollout chunks labelled positive, direct / detour / hasty / other | "
              "AUC of A vs direct, in-sample / cross-fitted |", "|---|---|---|---|---|---|---|"]
     for key, entry in sorted(entries.items()):
         shares = entry["labels"]["positive_share_by_behaviour"] or {}
@@ -202,8 +211,8 @@ def labels_table(entries: dict) -> str:
         auc = entry["labels"]
         fmt = lambda v: "—" if v is None else f"{v:.3f}"  # noqa: E731
         rollouts = " / ".join("—" if b not in entry["rollouts"] else
-                              f"{_pct(entry['rollouts'][b]['share'])} ({_pct(entry['rollouts'][b]['success'])})"
-                              for b in BEHAVIOURS)
+                              f"{_pct(entry['rollouts'][b]['share'])} ({_pct(entry['rollouts'][b]['success'])}"
+                              f"; {entry['rollouts'][b].get('return', '—')})" for b in BEHAVIOURS)
         lines.append(f"| {key} | {entry['seed']} | {entry['relabel']['mode']} | {entry['relabel']['demo_label'] or 'mode'} "
                      f"| {rollouts} | {cells} | {fmt(auc['auc_advantage_in_sample_direct'])} / {fmt(auc['auc_advantage_cross_fit_direct'])} |")
     return "\n".join(lines)
@@ -211,15 +220,16 @@ def labels_table(entries: dict) -> str:
 
 def grasps_table(entries: dict) -> str:
     """Where the first grasp landed, by the demonstrations' strategy and the base actor's rollouts'
-    behaviour and outcome: one row per seed (a seed's runs share its demonstrations and base rollouts)."""
+    behaviour and outcome: one group of rows per distinct set of base rollouts (the runs of one seed
+    that share every stage before relabel@1 show theirs once, under the first entry's name)."""
     lines = ["| seed (entry) | episodes | strategy or behaviour, outcome | n | lateral miss, mm: median (90th pct.) | "
              "height above the object's start, mm: median |", "|---|---|---|---|---|---|"]
-    by_seed = {}
-    for key, entry in sorted(entries.items()):
+    by_data = {}
+    for key, entry in sorted(entries.items(), key=lambda item: (item[1]["seed"], item[0])):
         if "grasps" in entry:
-            by_seed.setdefault(entry["seed"], (key, entry["grasps"]))
-    shared_demos = len({json.dumps(grasps["demos"]) for _, grasps in by_seed.values()}) == 1
-    for i, (seed, (key, grasps)) in enumerate(sorted(by_seed.items())):
+            by_data.setdefault(json.dumps(entry["grasps"], sort_keys=True), (entry["seed"], key, entry["grasps"]))
+    shared_demos = len({json.dumps(grasps["demos"]) for _, _, grasps in by_data.values()}) == 1
+    for i, (seed, key, grasps) in enumerate(by_data.values()):
         sources = [("rollouts", "base actor's round-1 rollouts")]
         if not shared_demos or i == 0:
             sources.insert(0, ("demos", "demonstrations" + (" (every seed's)" if shared_demos else "")))

@@ -12,7 +12,8 @@ spec.loader.exec_module(choices)
 
 
 def _entry(seed: int, positive: list, negative: list) -> dict:
-    mix = {"direct": {"share": 0.5, "success": 1.0}, "hasty": {"share": 0.5, "success": 0.5}}
+    # an entry snapshotted before the mix recorded its return shows none
+    mix = {"direct": {"share": 0.5, "success": 1.0, "return": -30.0}, "hasty": {"share": 0.5, "success": 0.5}}
     base = {"0": [1, 40, "direct"], "1": [0, 120, "hasty"]}
     return {"seed": seed, "split": "dev", "guidance": 1.0, "relabel": {"mode": "oracle_strategy", "demo_label": None},
             "task": "Lift", "demos": mix, "rollouts": mix,
@@ -36,8 +37,19 @@ def test_the_table_pools_seeds_and_pairs_conditions_on_states():
     assert difference.startswith("| | | positive − negative (s.e. clustered by seed) | 4 | +75.0 ± ")
     assert " | — | +75.0 ± " in difference
     labels = choices.labels_table(entries).splitlines()
-    assert labels[2] == ("| oracle@s0 | 0 | oracle_strategy | mode | 50.0 (100.0) / — / 50.0 (50.0) / — "
+    assert labels[2] == ("| oracle@s0 | 0 | oracle_strategy | mode | 50.0 (100.0; -30.0) / — / 50.0 (50.0; —) / — "
                          "| 90.0% of 10 / — / — / — | 0.950 / — |")
+
+
+def test_the_mix_gives_each_behaviour_its_mean_return_under_the_paper_s_reward(tmp_path):
+    import polars as pl
+    manifest = tmp_path / "manifest.parquet"
+    pl.DataFrame({"behaviour": ["direct", "direct", "detour"], "outcome": ["success", "failure", "success"],
+                  "length": [41, 120, 71]}).write_parquet(manifest)
+    mix = choices._mix(manifest, "behaviour", horizon=120)
+    # a success of L steps returns -(L - 1); a failure -(L - 1) - 120: (-40 - 239) / 2 for direct
+    assert mix == {"detour": {"share": 0.3333, "success": 1.0, "return": -70.0},
+                   "direct": {"share": 0.6667, "success": 0.5, "return": -139.5}}
 
 
 def test_two_runs_compare_on_shared_states_and_steps_where_both_succeed():
@@ -65,7 +77,10 @@ def test_a_run_without_the_base_actor_s_evaluation_has_no_base_rows():
 def test_first_grasps_by_group_show_shared_demonstrations_once():
     demos = {"direct success": [[1.0, -4.0], [1.0, -4.0]]}
     entries = {f"oracle@s{seed}": {**_entry(seed, [], []), "grasps": {
-        "demos": demos, "rollouts": {"direct failure": [[10.0, 2.0], [20.0, 4.0], [30.0, 6.0]]}}} for seed in (0, 1)}
+        "demos": demos, "rollouts": {"direct failure": [[10.0, 2.0], [20.0, 4.0], [30.0 + seed, 6.0]]}}}
+        for seed in (0, 1)}
+    # a run that shares seed 0's base rollouts (the same stages before relabel@1) adds no rows
+    entries["pave@s0"] = {**entries["oracle@s0"], "relabel": {"mode": "critic", "demo_label": None}}
     rows = choices.grasps_table(entries).splitlines()
     assert rows[2] == "| 0 (oracle@s0) | demonstrations (every seed's) | direct success | 2 | 1 (1) | -4 |"
     # median 20; 90th percentile by linear interpolation: 20 + 0.8 * 10 = 28
