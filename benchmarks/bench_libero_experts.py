@@ -12,6 +12,10 @@ libero_object; the adapter's 10 settle steps after each reset are not counted). 
   on these);
 * ``heldout``: LIBERO's 50 fixed init states per task (the standard evaluation protocol), a
   separate figure.
+* ``dev-placed``: dev placements used the way LIBERO's evaluation uses its fixed states: placement
+  i's objects (its whole state) set over the fixtures of placement i + 1, so what lies in or on a
+  fixture (libero_spatial.4's bowl in the drawer) lies anywhere relative to it the two samplings
+  allow, as on the fixed states, while nothing is taken from those (``LiberoEnv.placed_state``).
 
 Reported per task and split: successes, success rate, the failed ids with the phase the expert
 was in and the object's final position, mean and max episode length (successful episodes), and
@@ -42,7 +46,7 @@ from benchmarks.bench_collect import _setup_child  # noqa: E402
 from results_file import package_versions, write_results  # noqa: E402
 
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "libero_experts.json"
-SPLITS = ("demo", "dev", "heldout")
+SPLITS = ("demo", "dev", "heldout", "dev-placed")
 DEFAULT_SPLITS = ("demo", "heldout")
 
 
@@ -59,11 +63,19 @@ def run_task(args: tuple[str, str, int]) -> dict:
     env = make_env(task, render=False)
     expert = make_expert(task)
     build_s = time.perf_counter() - t0
-    ids = init_state_ids(split, n_episodes)
+    placed = split == "dev-placed"
+    ids = init_state_ids("dev" if placed else split, n_episodes + placed)
+    fixtures_from = dict(zip(ids, ids[1:]))
+    ids = ids[:n_episodes]
     lengths, successes, failures = [], [], []
     steps = 0
     for init_id in ids:
-        obs = env.reset(init_id)
+        if placed:
+            env.reset(init_id)
+            env.placed_state = env.initial_state
+            obs = env.reset(fixtures_from[init_id])
+        else:
+            obs = env.reset(init_id)
         expert.reset(obs)
         ok = False
         for _ in range(env.horizon):

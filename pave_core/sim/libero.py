@@ -41,7 +41,11 @@ differs from the robosuite family:
   ``SETTLE_STEPS`` = 10 no-op steps (``[0]*6 + [-1]``, gripper open), LIBERO's/openpi's protocol
   (objects drop onto the table); those steps are not counted in ``steps`` nor in the horizon.
 * ``object_pos``: the task's objects of interest (the bddl ``:obj_of_interest`` list, in its order):
-  a movable object's or fixture's root-body position, a region/site's site position; (3 * n,).
+  a movable object's or fixture's root-body position, a region/site's site position; then, where the
+  first of them starts *in* a fixture's region (the bddl's initial ``(In obj region)``: libero_spatial.4's
+  bowl in the top drawer), that region's site position, which says where the fixture is, a thing
+  the object's own position cannot once a fixed state is placed over a fresh fixture placement;
+  (3 * n,).
 * ``progress()``: LIBERO has no shaped reward; it is 1.0 when solved, else 0.0.
 """
 
@@ -296,7 +300,9 @@ def _interest_reader(env: Any) -> Callable[[], np.ndarray]:
     data = env.sim.data
     model = env.sim.model
     rows: list[tuple[str, int]] = []
-    for name in env.obj_of_interest:
+    container = [region for predicate, *args in env.parsed_problem["initial_state"] if predicate == "in"
+                 for obj, region in [args] if obj == env.obj_of_interest[0] and region not in env.obj_of_interest]
+    for name in [*env.obj_of_interest, *container]:
         if name in env.obj_body_id:
             rows.append(("body", env.obj_body_id[name]))
         elif name in env.object_sites_dict:
@@ -328,6 +334,12 @@ class LiberoEnv(SimEnv):
     #: for a heldout id exactly LIBERO's fixed init state (with ``arm_offset`` added, if one was set),
     #: else the sampled placement (the format of LIBERO's init files). None before the first reset.
     initial_state: np.ndarray | None = None
+    #: A flattened MuJoCo state (the format of ``initial_state``) the next reset places over its own
+    #: sampled placement, as a fixed init state is placed: the objects where that state has them, the
+    #: fixtures where this reset's sampling put them. Consumed by that reset (None: the id's own state).
+    #: It gives fresh states made the way LIBERO's evaluation uses its fixed ones (a fixture's contents
+    #: then lie anywhere the two samplings allow), for tuning without touching those.
+    placed_state: np.ndarray | None = None
     #: Offsets (radians) added to the arm's joint angles by the next reset once its state is placed,
     #: before the settle steps: the robustness suite's ``robot_init`` on a task whose fixed init state
     #: sets every joint. Consumed by that reset (None: no offset).
@@ -401,8 +413,10 @@ class LiberoEnv(SimEnv):
             self._reset_sampled()
         finally:
             np.random.set_state(saved)
-        if k is not None:
-            state = fixed_init_states(self.spec.suite, self.spec.index)[k]
+        state = self.placed_state if self.placed_state is not None else \
+            None if k is None else fixed_init_states(self.spec.suite, self.spec.index)[k]
+        self.placed_state = None
+        if state is not None:
             env.sim.set_state_from_flattened(state)
             env.sim.forward()
             env._post_process()  # LIBERO's object states (lights, switches) follow the new state

@@ -164,8 +164,8 @@ def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
 def _pick_place_expert(
     task: str,
     *,
-    fingers: float,
-    grasp: Callable[[Observation], np.ndarray],
+    fingers: Callable[[Observation, dict], float],
+    grasp: Callable[[Observation, dict], np.ndarray],
     approach_z: Callable[[Observation], float],
     travel_z: Callable[[Observation, dict], float],
     goal: Callable[[Observation], np.ndarray],
@@ -178,8 +178,9 @@ def _pick_place_expert(
     """The pick-and-place phases both LIBERO experts share, over the first object of interest.
 
     Args:
-        fingers: direction (world xy, radians, modulo pi) of the finger line during the approach.
-        grasp: the eef site's position at the grasp.
+        fingers: ``(obs, memo) -> angle``: direction (world xy, radians, modulo pi) of the finger
+            line during the approach.
+        grasp: ``(obs, memo) -> xyz``: the eef site's position at the grasp.
         approach_z: the eef site's height over the grasp point before the descent (never lower
             than the hand already is: it does not sweep down through the neighbours).
         travel_z: ``(obs, memo) -> z`` the eef height the lift rises to (``memo["grasp"]`` and
@@ -197,10 +198,8 @@ def _pick_place_expert(
             then measured from where the pull ended.
         lift_speed: the lift's speed limit (1.0: 0.05 m a step).
     """
-    yaw = lambda obs, memo: fingers  # noqa: E731 - a constant target
-
     def above(obs: Observation, memo: dict) -> np.ndarray:
-        return np.array([*grasp(obs)[:2], max(obs.eef_pos[2], approach_z(obs))])
+        return np.array([*grasp(obs, memo)[:2], max(obs.eef_pos[2], approach_z(obs))])
 
     def lift(obs: Observation, memo: dict) -> np.ndarray:
         return np.array([*memo["grasp"][:2], travel_z(obs, memo)])
@@ -224,10 +223,10 @@ def _pick_place_expert(
     return WaypointExpert(
         task,
         [
-            Phase("above", above, OPEN, tol=0.015, max_steps=60, yaw=yaw),
+            Phase("above", above, OPEN, tol=0.015, max_steps=60, yaw=fingers),
             Phase(
-                "descend", lambda o, m: grasp(o), OPEN, tol=0.004, max_steps=40, speed=0.6, gain=2.0,
-                remember=remember_grasp, yaw=yaw,
+                "descend", grasp, OPEN, tol=0.004, max_steps=40, speed=0.6, gain=2.0,
+                remember=remember_grasp, yaw=fingers,
             ),
             Phase("close", _hold("grasp"), CLOSE, tol=1.0, min_steps=close_steps, max_steps=close_steps),
             *(
@@ -252,7 +251,7 @@ def libero_object_expert(task: str, obj: str) -> WaypointExpert:
     """The waypoint expert for registered task ``task``, whose object is ``obj`` (a GRASPS key)."""
     g = GRASPS[obj]
 
-    def grasp(obs: Observation) -> np.ndarray:
+    def grasp(obs: Observation, memo: dict) -> np.ndarray:
         return np.array([*_obj(obs)[:2], max(_obj(obs)[2] + g.grasp_dz(), _MIN_GRASP_Z)])
 
     def travel_z(obs: Observation, memo: dict) -> float:
@@ -263,7 +262,7 @@ def libero_object_expert(task: str, obj: str) -> WaypointExpert:
 
     return _pick_place_expert(
         task,
-        fingers=g.fingers,
+        fingers=lambda obs, memo: g.fingers,
         grasp=grasp,
         # Over the object, the fingertips 5 cm above its top (the eef site 6 cm).
         approach_z=lambda obs: _obj(obs)[2] + g.top + _APPROACH_ABOVE_TOP,
@@ -296,6 +295,7 @@ _DRAWER = "in_the_top_drawer_of_the_wooden_cabinet"
 # then runs along the drawer's side wall, not into it), a little up, before it rises.
 _DRAWER_PULL = np.array([0.42 * 0.03, 0.91 * 0.03, 0.005])
 _ROBOT_SIDE = np.pi  # world -x: toward the robot (its base is at x = -0.66)
+_FAR_SIDE = 0.0  # world +x
 _MINUS_Y = -np.pi / 2
 #: Per-task grasp side (libero_spatial task name -> world xy direction, radians, from the bowl's axis
 #: to the grasped point of its rim): the finger line is along it (one finger inside the bowl, one
@@ -308,7 +308,7 @@ BOWL_SIDES: dict[str, float] = {
     "next_to_the_ramekin": _ROBOT_SIDE,
     "from_table_center": _ROBOT_SIDE,
     "on_the_cookie_box": _ROBOT_SIDE,
-    "in_the_top_drawer_of_the_wooden_cabinet": _ROBOT_SIDE,
+    "in_the_top_drawer_of_the_wooden_cabinet": _ROBOT_SIDE,  # or the far side: drawer_grasp_side
     "on_the_ramekin": _ROBOT_SIDE,
     "next_to_the_cookie_box": _ROBOT_SIDE,
     "on_the_stove": _ROBOT_SIDE,
@@ -332,11 +332,33 @@ def _plate(obs: Observation) -> np.ndarray:
     return obs.object_pos[3:6]
 
 
+def drawer_grasp_side(bowl: np.ndarray, drawer: np.ndarray) -> float:
+    """The rim side to take a bowl in the top drawer from: away from the side wall it lies nearer.
+
+    The drawer (0.15 m across in world x, its side walls about 0.02 m beyond a centred bowl's rim)
+    leaves room for the outer finger only on the side the bowl lies away from: with the bowl on the
+    robot's side of the drawer's centre (world -x, where LIBERO's evaluation puts it on about a third
+    of its states, the cabinet and the fixed state placed apart) the outer finger lands on that wall
+    and the bowl slips out at the pull. ``bowl``, ``drawer``: world positions of the bowl's origin
+    and the drawer's region site. Chosen on dev placements placed as the fixed states are (the
+    robot's side fails for the bowl 8 mm or more toward it, the far side for 3 mm or more away:
+    docs/libero_experts.md)."""
+    return _FAR_SIDE if bowl[0] < drawer[0] else _ROBOT_SIDE
+
+
 def libero_spatial_expert(task: str, where: str) -> WaypointExpert:
     """The waypoint expert for registered libero_spatial task ``task``, whose bowl starts ``where``
-    (a :data:`BOWL_SIDES` key)."""
-    side = BOWL_SIDES[where]
-    offset = np.array([_BOWL_RIM_R * np.cos(side), _BOWL_RIM_R * np.sin(side), _BOWL_GRASP_DZ])
+    (a :data:`BOWL_SIDES` key); in the top drawer the side is chosen per episode
+    (:func:`drawer_grasp_side`, from the drawer's region, the third position of the observation)."""
+
+    def side(obs: Observation, memo: dict) -> float:
+        if "side" not in memo:  # decided from where the bowl lay when the episode began
+            memo["side"] = drawer_grasp_side(_obj(obs), obs.object_pos[6:9]) if where == _DRAWER else BOWL_SIDES[where]
+        return memo["side"]
+
+    def grasp(obs: Observation, memo: dict) -> np.ndarray:
+        angle = side(obs, memo)
+        return _obj(obs) + np.array([_BOWL_RIM_R * np.cos(angle), _BOWL_RIM_R * np.sin(angle), _BOWL_GRASP_DZ])
 
     def travel_z(obs: Observation, memo: dict) -> float:
         bottom = max(_plate(obs)[2] + _BOWL_CARRY_CLEAR, memo["obj_at_grasp"][2] + _BOWL_MIN_LIFT)
@@ -345,12 +367,12 @@ def libero_spatial_expert(task: str, where: str) -> WaypointExpert:
     return _pick_place_expert(
         task,
         fingers=side,
-        grasp=lambda obs: _obj(obs) + offset,
+        grasp=grasp,
         approach_z=lambda obs: _obj(obs)[2] + _BOWL_TOP + _APPROACH_ABOVE_TOP,
         travel_z=travel_z,
         goal=_plate,
         drop_z=lambda obs: _plate(obs)[2] + _BOWL_DROP_DZ,
-        reach=float(np.linalg.norm(offset)) + _MAX_SLIP,
+        reach=float(np.hypot(_BOWL_RIM_R, _BOWL_GRASP_DZ)) + _MAX_SLIP,
         close_steps=_BOWL_CLOSE_STEPS,
         pull=_DRAWER_PULL if where == _DRAWER else None,
         lift_speed=_BOWL_LIFT_SPEED,

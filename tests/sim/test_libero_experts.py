@@ -4,7 +4,8 @@ The full measurement (10 tasks x 50 episodes, both splits) is benchmarks/bench_l
 here one task, cameras off (rendering does not change the physics). libero_object.1 (cream
 cheese) is the hardest grasp: a flat box taken with the fingers turned, next to a tall neighbour.
 libero_spatial: two fixed init states each of the task whose grasp side is not the robot's
-(libero_spatial.0) and the drawer task (libero_spatial.4).
+(libero_spatial.0) and the drawer task (libero_spatial.4), and the drawer on a dev placement placed
+as the fixed states are, with its bowl against the robot's side wall.
 """
 
 import numpy as np
@@ -18,6 +19,7 @@ from pave_core.sim.families import make_expert  # noqa: E402
 from pave_core.sim.libero_experts import (  # noqa: E402
     BOWL_SIDES,
     GRASPS,
+    drawer_grasp_side,
     libero_object_name,
     libero_spatial_where,
 )
@@ -36,9 +38,11 @@ def env():
         yield e
 
 
-def run_episode(env, init_id, task=TASK):
-    """One expert episode to success or the step limit: (success, actions, pad angle at grasp)."""
+def run_episode(env, init_id, task=TASK, placed_state=None):
+    """One expert episode to success or the step limit: (success, actions, pad angle at grasp);
+    ``placed_state`` over the reset's own placement, as a fixed init state is placed."""
     expert = make_expert(task)
+    env.placed_state = placed_state
     obs = env.reset(init_id)
     expert.reset(obs)
     actions, pads = [], None
@@ -133,3 +137,31 @@ def test_spatial_expert_succeeds_on_fixed_states(task):
             assert np.all(np.abs(actions) <= 1.0) and np.all(actions[:, 3:5] == 0.0)
         # deterministic: the same state, the same actions
         np.testing.assert_array_equal(run_episode(env, ids[0], task)[1], runs[0][1])
+
+
+def test_the_drawer_bowl_is_taken_on_the_side_away_from_the_nearer_wall():
+    drawer = np.array([0.075, -0.15, 1.09])
+    assert drawer_grasp_side(drawer + [-0.016, 0.0, 0.0], drawer) == 0.0  # near the robot's wall: far side
+    assert drawer_grasp_side(drawer + [0.003, 0.0, 0.0], drawer) == np.pi  # the robot's side
+    assert drawer_grasp_side(drawer, drawer) == np.pi
+
+
+def test_the_drawer_expert_takes_a_bowl_lying_against_the_robot_s_wall():
+    # dev placement 0's state over placement 1's fixtures, as LIBERO places a fixed state: the bowl
+    # lies 16 mm toward the robot from the drawer's centre, where the robot's-side grasp pinned the
+    # outer finger on the wall and the bowl slipped out (benchmarks/bench_libero_experts.py dev-placed)
+    from pave_core.sim.families import make_env
+
+    objects, fixtures = init_state_ids("dev", 2)
+    with make_env("libero_spatial.4", render=False) as env:
+        env.reset(objects)
+        state = env.initial_state
+        obs = env.reset(fixtures)
+        env.placed_state = state
+        placed = env.reset(fixtures)
+        drawer = placed.object_pos[6:9]
+        assert placed.object_pos[0] - drawer[0] < -0.01
+        # the cabinet is the second placement's (its drawer open as far as the first's state has it)
+        np.testing.assert_allclose(drawer, obs.object_pos[6:9], atol=0.002)
+        ok, actions, _ = run_episode(env, fixtures, "libero_spatial.4", placed_state=state)
+        assert ok, "the drawer expert failed with the bowl against the robot's side wall"
