@@ -257,6 +257,8 @@ def test_the_choices_profile_runs_at_the_smoke_size_and_reports_behaviour(tmp_pa
                     *CHOICES_AT_SMOKE_SIZE], cwd=ROOT, check=True, capture_output=True)
     params = parse_params(yaml.safe_load((work / "params.yaml").read_text()))
     assert params.collect_demo.strategies == ["direct", "detour", "hasty"] and params.sim.tasks == ["Lift"]
+    # the regime's grasps need a fresh chunk over the cube (conf/profile/choices.yaml)
+    assert params.evaluate.execute_steps == params.collect_rollouts.execute_steps == 8
     env = {**os.environ, "DVC_NO_ANALYTICS": "1", "MUJOCO_GL": "egl", "PYTHONPATH": str(work)}
     shutil.copy(ROOT / "dvc.yaml", work / "dvc.yaml")
     for package in ("pave_core", "stages"):  # as scripts/workspace.sh does: DVC hashes the code that runs

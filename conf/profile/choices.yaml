@@ -31,6 +31,11 @@ evolve:
 collect_rollouts:
   # the paper's 96 rollouts a round, here all on Lift
   episodes_per_task: 96
+  # 8 of each chunk's 20 actions, then a new chunk: executing all 20 closed the imitator's direct
+  # grasp open-loop from a view taken 10 cm above the cube, so the direct approach, the known answer,
+  # was the less reliable one and the detour had the best return in the rollouts; on dev, seed 0's
+  # base actor went direct at 53.7% success with 20 steps a chunk, 87.5% with 8 (docs/experiments.md)
+  execute_steps: 8
 
 critic:
   # ~6,000 pooled states in round 1: 1,000 updates of 64 are ~10 passes (the evolve regime's size)
@@ -39,6 +44,7 @@ critic:
 evaluate:
   # three times the default's states: the goals need at least 150 episodes per seed and arm
   episodes_per_task: 150
+  execute_steps: 8  # as the rollouts (above)
 
 conditions:
   episodes_per_task: 150
