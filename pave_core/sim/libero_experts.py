@@ -335,11 +335,10 @@ def _plate(obs: Observation) -> np.ndarray:
 def drawer_grasp_side(bowl: np.ndarray, drawer: np.ndarray) -> float:
     """The rim side to take a bowl in the top drawer from: away from the side wall it lies nearer.
 
-    The drawer (0.15 m across in world x, its side walls about 0.02 m beyond a centred bowl's rim)
-    leaves room for the outer finger only on the side the bowl lies away from: with the bowl on the
-    robot's side of the drawer's centre (world -x, where LIBERO's evaluation puts it on about a third
-    of its states, the cabinet and the fixed state placed apart) the outer finger lands on that wall
-    and the bowl slips out at the pull. ``bowl``, ``drawer``: world positions of the bowl's origin
+    The drawer leaves room for the outer finger only on the side the bowl lies away from: with the
+    bowl on the robot's side of the drawer's centre (world -x; 11 of the first 30 dev-placed states,
+    the cabinet and the state placed apart as in LIBERO's evaluation) the outer finger lands on that
+    wall and the bowl slips out at the pull. ``bowl``, ``drawer``: world positions of the bowl's origin
     and the drawer's region site. Chosen on dev placements placed as the fixed states are (the
     robot's side fails for the bowl 8 mm or more toward it, the far side for 3 mm or more away:
     docs/libero_experts.md)."""
