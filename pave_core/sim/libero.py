@@ -300,8 +300,9 @@ def _interest_reader(env: Any) -> Callable[[], np.ndarray]:
     data = env.sim.data
     model = env.sim.model
     rows: list[tuple[str, int]] = []
-    container = [region for predicate, *args in env.parsed_problem["initial_state"] if predicate == "in"
-                 for obj, region in [args] if obj == env.obj_of_interest[0] and region not in env.obj_of_interest]
+    first = env.obj_of_interest[0]
+    container = [args[1] for predicate, *args in env.parsed_problem["initial_state"]
+                 if predicate == "in" and args[0] == first and args[1] not in env.obj_of_interest]
     for name in [*env.obj_of_interest, *container]:
         if name in env.obj_body_id:
             rows.append(("body", env.obj_body_id[name]))
@@ -413,9 +414,9 @@ class LiberoEnv(SimEnv):
             self._reset_sampled()
         finally:
             np.random.set_state(saved)
-        state = self.placed_state if self.placed_state is not None else \
-            None if k is None else fixed_init_states(self.spec.suite, self.spec.index)[k]
-        self.placed_state = None
+        state, self.placed_state = self.placed_state, None
+        if state is None and k is not None:
+            state = fixed_init_states(self.spec.suite, self.spec.index)[k]
         if state is not None:
             env.sim.set_state_from_flattened(state)
             env.sim.forward()
