@@ -14,7 +14,12 @@ cross-fitted (each episode scored by critics that never trained on it):
 - positives by outcome: how the labels split successful and failed episodes' chunks;
 - where the rollouts' strategies are classified (pave_core/sim/behaviour.py, the choices regime,
   whose right answer is known): the share of each strategy's chunks labelled positive, and the AUCs
-  of the chunk advantage against "this chunk is direct";
+  of the chunk advantage against "this chunk is direct"; the same over the *opening* chunks alone
+  (each episode's chunk at its first step, where the policy chose its strategy). An N-step advantage
+  credits a choice where the state reveals it: once a critic sees a detour or a hasty approach in
+  the state, the value carries it, and later chunks of every strategy advantage about zero, so over
+  all chunks even a perfect critic labels each strategy's chunks alike; the opening chunks are
+  where a label can say which strategy to start;
 - ``condition_use``: whether a trained actor reads its condition at all: how much worse it fits
   its own labelled chunks when their label is flipped (a label that changes nothing in the fit
   cannot change an action at test time), beside what a reader of the label alone would score on
@@ -84,11 +89,17 @@ def _rounded(value: float | None) -> float | None:
     return None if value is None else round(value, 4)
 
 
+def _opening(chunks: pl.DataFrame) -> pl.DataFrame:
+    """Each episode's chunk at its first step."""
+    return chunks.filter(pl.col("t") == pl.col("t").min().over("episode_id"))
+
+
 def advantage_diagnostics(advantages: pl.DataFrame) -> dict[str, dict]:
     """Per task, from advantages.parquet rows of the critic-ranked (policy) steps: the outcome
     variance of its episodes, how many initial states had both outcomes among their attempts, and
     the AUCs against episode success of the eligible chunks' in-sample and cross-fitted advantages
-    (over all pairs, and within starts) and of each episode's V(s_0)."""
+    (over all pairs, and within starts) and of each episode's V(s_0); with classified strategies,
+    the AUCs of the advantage against "direct" and "hasty", over all chunks and the opening ones."""
     result = {}
     advantages = advantages.with_columns(start=pl.col("episode_id").map_elements(episode_start, return_dtype=pl.String))
     for task in sorted(advantages["task"].unique().to_list()):
@@ -115,11 +126,16 @@ def advantage_diagnostics(advantages: pl.DataFrame) -> dict[str, dict]:
             "auc_value_s0_cross_fit": _rounded(roc_auc(episodes["v0_cross_fit"].to_numpy(),
                                                        episodes["success"].to_numpy())),
         }
-        classified = chunks.filter(pl.col("behaviour").is_not_null()) if "behaviour" in chunks.columns else chunks.clear()
-        if classified.height:
-            direct = (classified["behaviour"] == "direct").to_numpy()
-            result[task] |= {f"auc_advantage_{name}_direct": _rounded(roc_auc(
-                classified[f"advantage_{name}"].to_numpy(), direct)) for name in ("in_sample", "cross_fit")}
+        if "behaviour" in rows.columns:
+            known = pl.col("behaviour").is_not_null()
+            classified, opening = chunks.filter(known), _opening(rows).filter(pl.col("eligible") & known)
+        else:
+            classified = opening = chunks.clear()
+        for scope, of in (("", classified), ("opening_", opening)):
+            for behaviour in ("direct", "hasty") if of.height else ():
+                chosen = (of["behaviour"] == behaviour).to_numpy()
+                result[task] |= {f"auc_{scope}advantage_{name}_{behaviour}": _rounded(roc_auc(
+                    of[f"advantage_{name}"].to_numpy(), chosen)) for name in ("in_sample", "cross_fit")}
     return result
 
 
@@ -128,7 +144,8 @@ def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str],
     """Per task, from labels.parquet's critic-sourced rows and each episode's outcome: the labels
     of successful and failed episodes' chunks, and the AUC of "positive" against success over the
     chunks that were ranked (labelled positive or negative); with each episode's classified
-    strategy (``behaviours``), the share of each strategy's ranked chunks labelled positive."""
+    strategy (``behaviours``), the share of each strategy's ranked chunks labelled positive, over all
+    of them and over the opening ones."""
     result = {}
     rows = labels.filter(pl.col("source") == "critic").with_columns(
         outcome=pl.col("episode_id").replace_strict(outcomes, default=None),
@@ -141,12 +158,13 @@ def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str],
         ranked = of.filter(pl.col("label").is_in(["positive", "negative"]))
         result[task] = {"labels_by_outcome": counts, "auc_positive_label": _rounded(roc_auc(
             (ranked["label"] == "positive").to_numpy(), (ranked["outcome"] == "success").to_numpy()))}
-        classified = ranked.filter(pl.col("behaviour").is_not_null())
-        if classified.height:
-            shares = classified.group_by("behaviour").agg(chunks=pl.len(), positive=(pl.col("label") == "positive").mean())
-            result[task]["positive_share_by_behaviour"] = {
-                row["behaviour"]: {"chunks": row["chunks"], "positive_share": _rounded(row["positive"])}
-                for row in shares.sort("behaviour").iter_rows(named=True)}
+        ranked_known = pl.col("label").is_in(["positive", "negative"]) & pl.col("behaviour").is_not_null()
+        for scope, chunks in (("", of.filter(ranked_known)), ("opening_", _opening(of).filter(ranked_known))):
+            if chunks.height:
+                shares = chunks.group_by("behaviour").agg(chunks=pl.len(), positive=(pl.col("label") == "positive").mean())
+                result[task][f"{scope}positive_share_by_behaviour"] = {
+                    row["behaviour"]: {"chunks": row["chunks"], "positive_share": _rounded(row["positive"])}
+                    for row in shares.sort("behaviour").iter_rows(named=True)}
     return result
 
 

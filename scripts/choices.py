@@ -40,6 +40,11 @@ from pave_core.values import episode_rewards, returns_to_go  # noqa: E402
 from docblocks import add_entry, write_block  # noqa: E402  (scripts/ is on the path when run as a script)
 
 CONDITIONS = ("positive", "null", "negative")
+# diagnostics.json's figures of the labels' quality (pave_core/diagnostics.py), over all rollout
+# chunks and over the opening ones (each episode's first, where the strategy is chosen)
+LABEL_FIGURES = ("positive_share_by_behaviour", "auc_advantage_in_sample_direct", "auc_advantage_cross_fit_direct",
+                 "opening_positive_share_by_behaviour", "auc_opening_advantage_cross_fit_direct",
+                 "auc_opening_advantage_cross_fit_hasty")
 MANIFEST = "manifest.parquet"
 
 
@@ -107,8 +112,7 @@ def snapshot(workspace: Path) -> dict:
             "relabel": {k: params["relabel"][k] for k in ("mode", "demo_label")}, "task": task,
             "demos": _mix(data / "demo" / MANIFEST, "strategy", horizon),
             "rollouts": _mix(data / "r1" / "rollouts" / MANIFEST, "behaviour", horizon),
-            "labels": {key: measured.get(key) for key in ("positive_share_by_behaviour", "auc_advantage_in_sample_direct",
-                                                           "auc_advantage_cross_fit_direct")},
+            "labels": {key: measured.get(key) for key in LABEL_FIGURES},
             "grasps": {"demos": _grasps(data / "demo", "strategy"),
                        "rollouts": _grasps(data / "r1" / "rollouts", "behaviour")},
             "arms": arms}
@@ -203,18 +207,26 @@ def comparison_table(entries: dict, comparisons: list[tuple[str, str]]) -> str:
 def labels_table(entries: dict) -> str:
     lines = ["| run | seed | relabel | demos | round-1 rollouts, direct / detour / hasty / other: % of episodes "
              "(% successful; mean return, eq. 13) | rollout chunks labelled positive, direct / detour / hasty / other | "
-             "AUC of A vs direct, in-sample / cross-fitted |", "|---|---|---|---|---|---|---|"]
+             "AUC of A vs direct, in-sample / cross-fitted | opening chunks labelled positive, direct / detour / "
+             "hasty / other | opening AUC of A (cross-fitted) vs direct / vs hasty |", "|---" * 9 + "|"]
+    fmt = lambda v: "—" if v is None else f"{v:.3f}"  # noqa: E731
+
+    def shares(by_behaviour: dict | None) -> str:
+        by_behaviour = by_behaviour or {}
+        return " / ".join("—" if b not in by_behaviour else
+                          f"{_pct(by_behaviour[b]['positive_share'])}% of {by_behaviour[b]['chunks']}" for b in BEHAVIOURS)
+
     for key, entry in sorted(entries.items()):
-        shares = entry["labels"]["positive_share_by_behaviour"] or {}
-        cells = " / ".join("—" if b not in shares else f"{_pct(shares[b]['positive_share'])}% of {shares[b]['chunks']}"
-                           for b in BEHAVIOURS)
         auc = entry["labels"]
-        fmt = lambda v: "—" if v is None else f"{v:.3f}"  # noqa: E731
         rollouts = " / ".join("—" if b not in entry["rollouts"] else
                               f"{_pct(entry['rollouts'][b]['share'])} ({_pct(entry['rollouts'][b]['success'])}"
                               f"; {entry['rollouts'][b].get('return', '—')})" for b in BEHAVIOURS)
         lines.append(f"| {key} | {entry['seed']} | {entry['relabel']['mode']} | {entry['relabel']['demo_label'] or 'mode'} "
-                     f"| {rollouts} | {cells} | {fmt(auc['auc_advantage_in_sample_direct'])} / {fmt(auc['auc_advantage_cross_fit_direct'])} |")
+                     f"| {rollouts} | {shares(auc['positive_share_by_behaviour'])} | "
+                     f"{fmt(auc['auc_advantage_in_sample_direct'])} / {fmt(auc['auc_advantage_cross_fit_direct'])} | "
+                     f"{shares(auc.get('opening_positive_share_by_behaviour'))} | "
+                     f"{fmt(auc.get('auc_opening_advantage_cross_fit_direct'))} / "
+                     f"{fmt(auc.get('auc_opening_advantage_cross_fit_hasty'))} |")
     return "\n".join(lines)
 
 

@@ -36,9 +36,14 @@ def test_the_table_pools_seeds_and_pairs_conditions_on_states():
     difference = next(line for line in lines if line.startswith("| | | positive − negative"))
     assert difference.startswith("| | | positive − negative (s.e. clustered by seed) | 4 | +75.0 ± ")
     assert " | — | +75.0 ± " in difference
+    # s0's labels carry the opening chunks' figures; s1's, snapshotted before them, show none
+    entries["oracle@s0"]["labels"] |= {"opening_positive_share_by_behaviour": {"hasty": {"chunks": 4, "positive_share": 0.25}},
+                                       "auc_opening_advantage_cross_fit_direct": 0.8125,
+                                       "auc_opening_advantage_cross_fit_hasty": 0.1}
     labels = choices.labels_table(entries).splitlines()
     assert labels[2] == ("| oracle@s0 | 0 | oracle_strategy | mode | 50.0 (100.0; -30.0) / — / 50.0 (50.0; —) / — "
-                         "| 90.0% of 10 / — / — / — | 0.950 / — |")
+                         "| 90.0% of 10 / — / — / — | 0.950 / — | — / — / 25.0% of 4 / — | 0.812 / 0.100 |")
+    assert labels[3].endswith("| 90.0% of 10 / — / — / — | 0.950 / — | — / — / — / — | — / — |")
 
 
 def test_the_mix_gives_each_behaviour_its_mean_return_under_the_paper_s_reward(tmp_path):

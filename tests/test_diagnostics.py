@@ -58,17 +58,27 @@ def test_strategy_diagnostics_where_the_answer_is_known():
     lift = advantage_diagnostics(advantages)["Lift"]
     # direct chunks are s's: as against success above, in-sample 1/4 and cross-fitted 1
     assert (lift["auc_advantage_in_sample_direct"], lift["auc_advantage_cross_fit_direct"]) == (0.25, 1.0)
+    # two strategies: "hasty" ranks the same chunks the other way
+    assert (lift["auc_advantage_in_sample_hasty"], lift["auc_advantage_cross_fit_hasty"]) == (0.75, 0.0)
+    # the opening chunks alone (t = 0): s's 0.2 / 0.3 above f's 0.15 / -0.2
+    assert (lift["auc_opening_advantage_in_sample_direct"], lift["auc_opening_advantage_cross_fit_direct"]) == (1.0, 1.0)
+    assert lift["auc_opening_advantage_cross_fit_hasty"] == 0.0
     assert "auc_advantage_in_sample_direct" not in advantage_diagnostics(_advantages())["Lift"]
     labels = pl.DataFrame({"episode_id": ["s", "s", "f", "f", "f", "demo"], "task": ["Lift"] * 6,
-                           "label": ["positive", "positive", "positive", "negative", None, "positive"],
+                           "t": [0, 1, 0, 1, 2, 0],
+                           "label": ["positive", "positive", "negative", "positive", None, "positive"],
                            "source": ["critic"] * 5 + ["expert"]})
-    shares = label_diagnostics(labels, {"s": "success", "f": "failure"}, behaviour)["Lift"]["positive_share_by_behaviour"]
-    assert shares == {"direct": {"chunks": 2, "positive_share": 1.0}, "hasty": {"chunks": 2, "positive_share": 0.5}}
+    lift = label_diagnostics(labels, {"s": "success", "f": "failure"}, behaviour)["Lift"]
+    assert lift["positive_share_by_behaviour"] == {"direct": {"chunks": 2, "positive_share": 1.0},
+                                                   "hasty": {"chunks": 2, "positive_share": 0.5}}
+    # f's positive chunk comes after its opening, which was labelled negative
+    assert lift["opening_positive_share_by_behaviour"] == {"direct": {"chunks": 1, "positive_share": 1.0},
+                                                           "hasty": {"chunks": 1, "positive_share": 0.0}}
 
 
 def test_label_diagnostics_split_positives_by_outcome():
     labels = pl.DataFrame({
-        "episode_id": ["s", "s", "s", "f", "f", "f", "demo"], "task": ["Lift"] * 7,
+        "episode_id": ["s", "s", "s", "f", "f", "f", "demo"], "task": ["Lift"] * 7, "t": [0, 1, 2, 0, 1, 2, 0],
         "label": ["positive", "negative", "no_action", "positive", "negative", "no_action", "positive"],
         "source": ["critic"] * 6 + ["expert"]})
     d = label_diagnostics(labels, {"s": "success", "f": "failure"})["Lift"]
