@@ -342,6 +342,7 @@ stages:
       deps:
         - data/r${key}/pool
         - data/r0/actor
+        - data/r0/features  # critic.score_demonstrations
         - stages/critic.py
         - stages/common.py
         - pave_core/train
@@ -373,6 +374,7 @@ stages:
         - data/r${key}/pool
         - data/r${key}/critic
         - data/r0/actor
+        - data/r0/features  # the demonstrations' advantages, where the critic scored them
         - stages/advantages.py
         - stages/common.py
         - pave_core/diagnostics.py

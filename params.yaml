@@ -115,6 +115,7 @@ critic:
   cross_fit_folds: 4
   calibration_bins: 10
   seed: 0
+  score_demonstrations: false
   workers: 2
   processes: 1
 advantages:

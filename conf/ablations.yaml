@@ -40,6 +40,9 @@ extended:
   - name: demos-null
     set: ["relabel.demo_label='null'"]
     rows: {last: "demonstrations null in the rounds: 'positive' means rollout chunks that did well"}
+  - name: demos-critic
+    set: [relabel.demo_label=critic, critic.score_demonstrations=true]
+    rows: {last: "demonstrations ranked by the critic like rollouts, not all positive"}
   - name: oracle-demos-null
     set: [relabel.mode=oracle, "relabel.demo_label='null'"]
     rows: {last: "oracle labels, demonstrations null in the rounds"}

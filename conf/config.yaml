@@ -217,6 +217,8 @@ critic:
   # Bins of the calibration diagnostic (cross-fitted V against realised normalised return).
   calibration_bins: 10
   seed: 0
+  # Also score the successful demonstrations (no critic trains on them), for relabel.demo_label=critic.
+  score_demonstrations: false
   # Processes training the in-sample and the cross-fit critics side by side (same bytes).
   workers: 2
   # Data-parallel (DDP) processes training each critic in turn (workers is then unused).
@@ -240,7 +242,8 @@ relabel:
   # targets depend on t alone, so a ranking would be noise), with a warning.
   label_without_outcome_variance: false
   # The demonstrations' condition in a round; null keeps the mode's (critic, oracle: positive, the
-  # paper's; BC controls: null). 'null' is an ablation (conf/ablations.yaml: demos-null).
+  # paper's; BC controls: null). 'null' is an ablation (conf/ablations.yaml: demos-null); 'critic'
+  # (mode critic, with critic.score_demonstrations) ranks their chunks against the rollouts'.
   demo_label: null
 
 evolve:

@@ -201,6 +201,9 @@ class CriticParams(_Section):
         "diagnostics compare in-sample against held-out-episode scoring every round."))
     calibration_bins: int = Field(default=10, ge=2)
     seed: int = 0
+    score_demonstrations: bool = Field(default=False, description=(
+        "Also score the successful demonstrations' states, on which no critic trains (the paper's critic "
+        "sees deployment data only), so relabel.demo_label=critic can rank their chunks like rollouts'."))
     workers: int = Field(default=2, ge=1, le=64, description=(
         "Processes training the in-sample and cross-fit critics side by side (the same bytes)."))
     processes: int = Field(default=1, ge=1, le=1024, description=(
@@ -236,11 +239,21 @@ class RelabelParams(_Section):
         "Rank a task's chunks even when every pooled episode of it had the same outcome. Off: such a "
         "task's chunks are trained under null (its critic targets depend on t alone, so a ranking "
         "would be critic noise), with a warning."))
-    demo_label: Literal["positive", "null"] | None = Field(default=None, description=(
+    demo_label: Literal["positive", "null", "critic"] | None = Field(default=None, description=(
         "Condition of the demonstrations' chunks in a round's training set; null keeps the mode's own "
         "(critic and oracle: positive, the paper's; the BC controls: null). 'null' under critic or oracle "
         "is an ablation: with every demonstration positive, 'positive' can come to mean 'demonstration' "
-        "rather than 'a rollout chunk that did well' (docs/experiments.md)."))
+        "rather than 'a rollout chunk that did well' (docs/experiments.md). 'critic' (mode critic only, "
+        "with critic.score_demonstrations): a demonstration chunk is positive where its advantage reaches "
+        "the task's lowest positive rollout chunk's, else negative, so a demonstrated strategy that does "
+        "worse is not shown as positive; its last chunks, with no advantage, stay positive."))
+
+    @model_validator(mode="after")
+    def _critic_demo_labels_need_the_critic(self) -> "RelabelParams":
+        if self.demo_label == "critic" and self.mode != "critic":
+            raise ValueError(f"demo_label 'critic' ranks demonstrations against the critic's rollout labels: "
+                             f"mode must be 'critic', not {self.mode!r}")
+        return self
 
 
 class EvolveActorParams(_Section):

@@ -140,14 +140,15 @@ def advantage_diagnostics(advantages: pl.DataFrame) -> dict[str, dict]:
 
 
 def label_diagnostics(labels: pl.DataFrame, outcomes: dict[str, str],
-                      behaviours: dict[str, str | None] | None = None) -> dict[str, dict]:
-    """Per task, from labels.parquet's critic-sourced rows and each episode's outcome: the labels
+                      behaviours: dict[str, str | None] | None = None, source: str = "critic") -> dict[str, dict]:
+    """Per task, from labels.parquet's rows of ``source`` (the critic's; "expert" for demonstrations
+    ranked by it, relabel.demo_label=critic) and each episode's outcome: the labels
     of successful and failed episodes' chunks, and the AUC of "positive" against success over the
     chunks that were ranked (labelled positive or negative); with each episode's classified
     strategy (``behaviours``), the share of each strategy's ranked chunks labelled positive, over all
     of them and over the opening ones."""
     result = {}
-    rows = labels.filter(pl.col("source") == "critic").with_columns(
+    rows = labels.filter(pl.col("source") == source).with_columns(
         outcome=pl.col("episode_id").replace_strict(outcomes, default=None),
         behaviour=pl.col("episode_id").replace_strict(behaviours or {}, default=None, return_dtype=pl.String))
     for task in sorted(rows["task"].unique().to_list()):

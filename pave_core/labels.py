@@ -27,6 +27,7 @@ from pave_core.values import (ALWAYS_POSITIVE_SOURCES, CRITIC_RANKED_SOURCE, NEG
                               nstep_advantages, returns_to_go)
 
 ADVANTAGES_FILE = "advantages.parquet"
+DEMO_ADVANTAGES_FILE = "demo_advantages.parquet"  # the successful demonstrations', where the critic scored them
 LABELS_FILE = "labels.parquet"
 DIAGNOSTICS_FILE = "diagnostics.json"  # per-task label diagnostics (pave_core/diagnostics.py)
 ADVANTAGES_SCHEMA = pa.schema([
@@ -108,7 +109,7 @@ def advantage_table(frames: pa.Table, values: dict[str, np.ndarray], task_horizo
 
 def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table | None = None,
                 mode: str = "critic", rank_without_variance: bool = False,
-                demo_label: str | None = None) -> tuple[pa.Table, list[str]]:
+                demo_label: str | None = None, demo_advantages: pa.Table | None = None) -> tuple[pa.Table, list[str]]:
     """Labels of the pool's chunks, then of the expert demonstrations (see the module docstring for
     what each label trains). ``mode``:
 
@@ -125,8 +126,14 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
       episodes that followed the direct strategy (``behaviour``) positive, of any other negative;
       demonstrations by their scripted strategy likewise; corrections (the direct expert) positive.
 
-    ``demo_label`` overrides the demonstrations' label of the mode (``positive`` or ``null``).
+    ``demo_label`` overrides the demonstrations' label of the mode (``positive`` or ``null``), or
+    (``critic``, mode ``critic`` only) ranks each eligible demonstration chunk of ``demo_advantages``
+    against its task's rollouts: positive where its advantage reaches the lowest positive rollout
+    chunk's, negative below; a chunk without an advantage (its last H - 1 steps, or a task whose
+    rollouts were not ranked) stays positive, as the paper labels demonstrations.
     """
+    if demo_label == "critic" and (mode != "critic" or demo_advantages is None):
+        raise ValueError("demo_label 'critic' needs mode 'critic' and the demonstrations' advantages")
     tasks = np.asarray(advantages["task"].to_pylist())
     advantage = advantages["advantage"].to_numpy()
     eligible = advantages["eligible"].to_numpy(zero_copy_only=False)
@@ -173,7 +180,15 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
         "advantage": advantages["advantage"], "label": pa.array(labels.tolist(), pa.string()),
         "source": pa.array([_LABEL_SOURCE[s] for s in source], pa.string())}, schema=LABELS_SCHEMA)
     if demo_rows is not None and demo_rows.num_rows:
-        if demo_label is not None:
+        if demo_label == "critic":
+            ranked = policy & (labels == POSITIVE)
+            lowest_positive = {task: float(advantage[ranked & (tasks == task)].min())
+                               for task in set(tasks[ranked].tolist())}
+            demo_labels = _demo_labels_by_advantage(demo_rows, demo_advantages, lowest_positive)
+            if unranked := sorted(set(demo_rows["task"].to_pylist()) - set(lowest_positive)):
+                warnings.append(f"no positive rollout chunk of {', '.join(unranked)} to rank its demonstrations "
+                                "against: they stay positive")
+        elif demo_label is not None:
             demo_labels = [demo_label] * demo_rows.num_rows
         elif mode == "oracle_strategy":
             demo_labels = [POSITIVE if s == "direct" else NEGATIVE for s in demo_rows["strategy"].to_pylist()]
@@ -186,6 +201,23 @@ def label_table(advantages: pa.Table, top_fraction: float, demo_rows: pa.Table |
             "source": pa.array(["expert"] * demo_rows.num_rows, pa.string())}, schema=LABELS_SCHEMA)
         table = pa.concat_tables([table, experts])
     return table, warnings
+
+
+def _demo_labels_by_advantage(demo_rows: pa.Table, demo_advantages: pa.Table,
+                              lowest_positive: dict[str, float]) -> list[str]:
+    """Each demonstration row's label against its task's lowest positive rollout advantage."""
+    scored = {(e, t): (a, ok) for e, t, a, ok in zip(
+        demo_advantages["episode_id"].to_pylist(), demo_advantages["t"].to_pylist(),
+        demo_advantages["advantage"].to_pylist(), demo_advantages["eligible"].to_pylist())}
+    labels = []
+    for episode, t, task in zip(demo_rows["episode_id"].to_pylist(), demo_rows["t"].to_pylist(),
+                                demo_rows["task"].to_pylist()):
+        if (episode, t) not in scored:
+            raise ValueError(f"demonstration {episode} t={t}: no advantage (was the critic's scoring of an older set?)")
+        value, eligible = scored[episode, t]
+        ranked = eligible and task in lowest_positive
+        labels.append(NEGATIVE if ranked and value < lowest_positive[task] else POSITIVE)
+    return labels
 
 
 def anchor_labels(labels: pa.Table) -> dict[tuple[str, int], str]:

@@ -18,6 +18,7 @@ import torch
 # calibration by value bin. Named here, not beside the critic's training, so that a stage reading
 # the values does not import the actor's model code.
 VALUES_FILE = "values.parquet"
+DEMO_VALUES_FILE = "demo_values.parquet"  # critic.score_demonstrations: V(s_t) of the successful demonstrations
 CALIBRATION_FILE = "calibration.json"
 
 CRITIC_RANKED_SOURCE = "policy"

@@ -1,6 +1,8 @@
 """advantages: chunk-aligned N-step advantages of every pooled step, scored by this round's critic
 (data/r<R>/advantages/advantages.parquet; conventions in pave_core/labels.py), and the per-task
-diagnostics of how well they order successful above failed episodes (diagnostics.json)."""
+diagnostics of how well they order successful above failed episodes (diagnostics.json); where the
+critic scored the successful demonstrations (critic.score_demonstrations), theirs too
+(demo_advantages.parquet)."""
 
 from __future__ import annotations
 
@@ -8,15 +10,17 @@ import json
 from pathlib import Path
 
 import polars as pl
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
 from pave_core.diagnostics import advantage_diagnostics
 from pave_core.episodes.manifest import write_parquet
-from pave_core.labels import ADVANTAGES_FILE, DIAGNOSTICS_FILE, advantage_table
+from pave_core.features import FRAMES_FILE
+from pave_core.labels import ADVANTAGES_FILE, DEMO_ADVANTAGES_FILE, DIAGNOSTICS_FILE, advantage_table
 from pave_core.models.config import CONFIG_FILE
 from pave_core.pool import pool_frames, pool_members
-from pave_core.values import VALUES_FILE
+from pave_core.values import DEMO_VALUES_FILE, VALUES_FILE
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, require_made_from, stage_params
 
 READS = ("sim", "advantages")
@@ -27,8 +31,11 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     dest = artifact_dir("advantages", round, data_root)
     pool = open_artifact(artifact_dir("pool", round, data_root), kind="pool")
     critic = open_artifact(artifact_dir("critic", round, data_root), kind="critic")
+    scored_demos = (critic.path / DEMO_VALUES_FILE).is_file()
+    inputs = [pool, critic] + ([open_artifact(artifact_dir("features", 0, data_root), kind="features")]
+                               if scored_demos else [])
     members = pool_members(pool)
-    if existing_output(dest, chash, [pool, critic], reads=members) is not None:
+    if existing_output(dest, chash, inputs, reads=members) is not None:
         return dest
     require_made_from(critic, pool)
     frames = pool_frames(members)
@@ -39,14 +46,30 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     # eligibility needs the actor's whole chunk of H actions (the paper sets N = H = 20)
     chunk = json.loads(open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
                        .file(CONFIG_FILE).read_text())["chunk_size"]
-    horizon = {task: params.sim.task_horizon(task) for task in set(frames["task"].to_pylist())}
-    scored = {name: values[f"value_{name}"].to_numpy() for name in ("in_sample", "cross_fit")}
-    table = advantage_table(frames, scored, horizon, params.advantages.n_step, chunk, critic.meta["scoring"])
+    if scored_demos:
+        demo_values = pq.read_table(critic.file(DEMO_VALUES_FILE))
+        demo_frames = pq.read_table(inputs[2].file(FRAMES_FILE))
+        demo_frames = demo_frames.filter(pc.equal(demo_frames["outcome"], "success"))
+        if demo_values["episode_id"].to_pylist() != demo_frames["episode_id"].to_pylist() or \
+                demo_values["t"].to_pylist() != demo_frames["t"].to_pylist():
+            raise StageError(f"{critic.path}/{DEMO_VALUES_FILE}: rows do not match the successful demonstrations' "
+                             f"anchors in {inputs[2].path}")
+    tasks = set(frames["task"].to_pylist()) | (set(demo_frames["task"].to_pylist()) if scored_demos else set())
+    horizon = {task: params.sim.task_horizon(task) for task in tasks}
+
+    def advantages_of(anchors, scores):
+        return advantage_table(anchors, {name: scores[f"value_{name}"].to_numpy() for name in ("in_sample", "cross_fit")},
+                               horizon, params.advantages.n_step, chunk, critic.meta["scoring"])
+
+    table = advantages_of(frames, values)
     diagnostics = advantage_diagnostics(pl.from_arrow(table).filter(pl.col("action_source") == "policy"))
     with ArtifactWriter(dest, kind="advantages", stage="advantages", round=round, config_hash=chash,
-                        inputs=[pool, critic]) as tmp:
+                        inputs=inputs) as tmp:
         write_parquet(table, tmp / ADVANTAGES_FILE,
                       {**lineage_metadata(pool=pool, critic=critic), "pave.config_hash": chash})
+        if scored_demos:
+            write_parquet(advantages_of(demo_frames, demo_values), tmp / DEMO_ADVANTAGES_FILE,
+                          {**lineage_metadata(demos=inputs[2], critic=critic), "pave.config_hash": chash})
         (tmp / DIAGNOSTICS_FILE).write_text(json.dumps(diagnostics, indent=2, sort_keys=True) + "\n")
     for task, d in diagnostics.items():
         print(f"{task}: {d['successes']}/{d['episodes']} episodes succeeded; chunk-advantage AUC against success "

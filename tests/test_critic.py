@@ -3,7 +3,8 @@ import pytest
 import torch
 
 from pave_core.models.critic import CriticConfig, ValueCritic
-from pave_core.train.critic import calibration_table, episode_folds, predict_values, score_pool, value_targets
+from pave_core.train.critic import (calibration_table, episode_folds, predict_values, score_outside_pool, score_pool,
+                                    value_targets)
 
 torch.set_num_threads(1)
 
@@ -57,6 +58,19 @@ def test_cross_fitting_scores_each_episode_with_a_critic_that_did_not_see_it():
     np.testing.assert_allclose(scores.cross_fit[held], predict_values(
         scores.critics[1], states[torch.from_numpy(held)],
         torch.zeros(len(held), 9)), rtol=1e-6)
+
+
+def test_states_outside_the_pool_are_scored_by_the_in_sample_critic_and_the_folds_mean():
+    ids, states, y = _toy_pool()
+    proprio = np.random.default_rng(1).normal(3.0, 2.0, (len(y), 9)).astype(np.float32)
+    scores = score_pool(CriticConfig(width=16, num_layers=1), states, proprio, y, ids,
+                        folds=2, steps=20, batch_size=16, lr=1e-3, seed=0)
+    # a pooled state scored "outside" reads its proprioception through the pool's statistics, as in the pool
+    in_sample, cross_fit = score_outside_pool(scores, states[:5], proprio[:5])
+    np.testing.assert_allclose(in_sample, scores.in_sample[:5], rtol=1e-6)
+    normalised = torch.from_numpy((proprio[:5] - scores.proprio_mean) / scores.proprio_std).float()
+    folds = [predict_values(critic, states[:5], normalised) for critic in scores.critics[1:]]
+    np.testing.assert_allclose(cross_fit, (folds[0] + folds[1]) / 2, rtol=1e-6)
 
 
 def test_critics_trained_in_two_processes_are_the_ones_trained_in_one():

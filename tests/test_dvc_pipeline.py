@@ -282,3 +282,25 @@ def test_the_choices_profile_runs_at_the_smoke_size_and_reports_behaviour(tmp_pa
         measured = conditions["conditions"][condition]
         assert sum(measured["behaviour_share"]["Lift"].values()) == pytest.approx(1.0)
         assert "Lift" in measured["mean_steps_to_success"]
+    # the row "demonstrations labelled by the critic like rollouts": the same workspace, the
+    # critic now scoring the demonstrations (ranking the untrained actor's rollouts, all failures, anyway)
+    subprocess.run(["pave-stage", "params", "--profile", "choices", "--out", str(work / "params.yaml"),
+                    *(o for o in CHOICES_AT_SMOKE_SIZE if not o.startswith("relabel.mode=")),
+                    "relabel.mode=critic", "relabel.demo_label=critic",
+                    "relabel.label_without_outcome_variance=true", "critic.score_demonstrations=true"],
+                   cwd=ROOT, check=True, capture_output=True)
+    run = subprocess.run(["dvc", "repro", "relabel@1"], cwd=work, env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "Running stage 'critic@1'" in run.stdout and "Running stage 'collect@1'" not in run.stdout
+    scored = pl.read_parquet(work / "data/r1/advantages/demo_advantages.parquet")
+    successful = manifest.filter(pl.col("outcome") == "success")
+    assert scored.select("episode_id", "t").unique().height == scored.height == successful["length"].sum()
+    labels = pl.read_parquet(work / "data/r1/labels/labels.parquet")
+    lowest_positive = labels.filter((pl.col("source") == "critic") & (pl.col("label") == "positive"))["advantage"].min()
+    demo_labels = labels.filter(pl.col("source") == "expert").join(scored, on=["episode_id", "t"])
+    expected = pl.when(pl.col("eligible") & (pl.col("advantage_right") < lowest_positive)).then(pl.lit("negative")) \
+        .otherwise(pl.lit("positive"))
+    assert demo_labels.height == scored.height
+    assert (demo_labels["label"] == demo_labels.select(expected)["literal"]).all()
+    shares = json.loads((work / "data/r1/diagnostics.json").read_text())["tasks"]["Lift"]["demo_positive_share_by_behaviour"]
+    assert sum(v["chunks"] for v in shares.values()) == demo_labels.filter(pl.col("eligible")).height

@@ -105,6 +105,21 @@ def test_control_modes_label_the_same_chunks_differently():
     assert demos_null == modes["oracle"][:-1] + ["null"]
 
 
+def test_critic_demo_labels_rank_demonstration_chunks_against_the_rollouts():
+    # the rollouts' positives are bad t=0, 1 (A = 0.1, 0.25): a demonstration chunk needs A of 0.1 or more
+    demos = pa.table({"episode_id": ["d"] * 3 + ["e"], "task": ["Lift"] * 4, "t": pa.array([0, 1, 2, 0], pa.int32())})
+    demo_advantages = pa.table({"episode_id": ["d"] * 3 + ["e"], "t": [0, 1, 2, 0], "advantage": [0.12, 0.05, None, 0.3],
+                                "eligible": [True, True, False, True]})
+    labels, warnings = label_table(_lift_table(), 0.3, demos, demo_label="critic", demo_advantages=demo_advantages)
+    # d t=2 has no advantage (its last steps): positive, as the paper labels demonstrations
+    assert labels["label"].to_pylist()[-4:] == ["positive", "negative", "positive", "positive"] and warnings == []
+    assert labels["label"].to_pylist()[:-4] == label_table(_lift_table(), 0.3, demos)[0]["label"].to_pylist()[:-4]
+    with pytest.raises(ValueError, match="mode 'critic'"):
+        label_table(_lift_table(), 0.3, demos, mode="oracle", demo_label="critic", demo_advantages=demo_advantages)
+    with pytest.raises(ValueError, match="demonstration e t=0: no advantage"):
+        label_table(_lift_table(), 0.3, demos, demo_label="critic", demo_advantages=demo_advantages.slice(0, 3))
+
+
 def test_oracle_strategy_labels_direct_chunks_positive_whatever_their_outcome():
     # ok succeeded by a detour, bad failed the direct way: the known answer is the strategy, not the outcome
     table = advantage_table(_frames(EPISODES[:2], {"ok": "detour", "bad": "direct"}),

@@ -7,6 +7,7 @@
 3. ``train_critic``: two-hot cross-entropy (eq. 14) or MSE for the scalar ablation.
 4. ``score_pool``: V(s_t) for every anchor, in-sample (the paper) and K-fold cross-fitted by episode
    (both every round: the labels use one, the label diagnostics compare the two).
+5. ``score_outside_pool``: V(s_t) of states no critic trained on (the demonstrations').
 """
 
 from __future__ import annotations
@@ -126,6 +127,8 @@ class PoolScores:
     fold: np.ndarray  # the cross-fit fold of each anchor's episode
     critics: list[ValueCritic]  # the in-sample critic, then one per fold
     log: list[dict]  # training losses; "fold" -1 = the in-sample critic
+    proprio_mean: np.ndarray  # the pool's proprioception statistics every critic reads it through
+    proprio_std: np.ndarray
 
 
 def _train_job(job: tuple) -> tuple[ValueCritic, list[dict]]:
@@ -165,7 +168,18 @@ def score_pool(cfg: CriticConfig, states: torch.Tensor, proprio_raw: np.ndarray,
                                          runtime=runtime)
     log = [{**row, "fold": k - 1} for k, (_, rows) in enumerate(trained) for row in rows]
     return PoolScores(in_sample=predict_values(critics[0], states, proprio, runtime=runtime), cross_fit=cross_fit,
-                      fold=fold, critics=critics, log=log)
+                      fold=fold, critics=critics, log=log, proprio_mean=mean, proprio_std=std)
+
+
+def score_outside_pool(scores: PoolScores, states: torch.Tensor, proprio_raw: np.ndarray,
+                       runtime: Runtime = CPU) -> tuple[np.ndarray, np.ndarray]:
+    """V(s_t) of states outside the pool, as (in-sample, cross-fit): the in-sample critic's, and the
+    mean of the fold critics' (none of them saw these states, as no fold critic saw the episode it
+    cross-fits)."""
+    proprio = torch.from_numpy((proprio_raw - scores.proprio_mean) / scores.proprio_std).float()
+    in_sample = predict_values(scores.critics[0], states, proprio, runtime=runtime)
+    folds = [predict_values(critic, states, proprio, runtime=runtime) for critic in scores.critics[1:]]
+    return in_sample, np.mean(folds, axis=0)
 
 
 def calibration_table(values: np.ndarray, y: np.ndarray, bins: int) -> list[dict]:
