@@ -44,7 +44,9 @@ CONDITIONS = ("positive", "null", "negative")
 # chunks and over the opening ones (each episode's first, where the strategy is chosen)
 LABEL_FIGURES = ("positive_share_by_behaviour", "auc_advantage_in_sample_direct", "auc_advantage_cross_fit_direct",
                  "opening_positive_share_by_behaviour", "auc_opening_advantage_cross_fit_direct",
-                 "auc_opening_advantage_cross_fit_hasty")
+                 "auc_opening_advantage_cross_fit_hasty",
+                 # relabel.demo_label=critic: the demonstrations' chunks the critic ranked, by strategy
+                 "demo_positive_share_by_behaviour", "demo_opening_positive_share_by_behaviour")
 MANIFEST = "manifest.parquet"
 
 
@@ -208,7 +210,8 @@ def labels_table(entries: dict) -> str:
     lines = ["| run | seed | relabel | demos | round-1 rollouts, direct / detour / hasty / other: % of episodes "
              "(% successful; mean return, eq. 13) | rollout chunks labelled positive, direct / detour / hasty / other | "
              "AUC of A vs direct, in-sample / cross-fitted | opening chunks labelled positive, direct / detour / "
-             "hasty / other | opening AUC of A (cross-fitted) vs direct / vs hasty |", "|---" * 9 + "|"]
+             "hasty / other | opening AUC of A (cross-fitted) vs direct / vs hasty | demonstration chunks ranked "
+             "positive (relabel.demo_label=critic), direct / detour / hasty / other: all; opening |", "|---" * 10 + "|"]
     fmt = lambda v: "—" if v is None else f"{v:.3f}"  # noqa: E731
 
     def shares(by_behaviour: dict | None) -> str:
@@ -226,7 +229,10 @@ def labels_table(entries: dict) -> str:
                      f"{fmt(auc['auc_advantage_in_sample_direct'])} / {fmt(auc['auc_advantage_cross_fit_direct'])} | "
                      f"{shares(auc.get('opening_positive_share_by_behaviour'))} | "
                      f"{fmt(auc.get('auc_opening_advantage_cross_fit_direct'))} / "
-                     f"{fmt(auc.get('auc_opening_advantage_cross_fit_hasty'))} |")
+                     f"{fmt(auc.get('auc_opening_advantage_cross_fit_hasty'))} | "
+                     + ("—" if auc.get("demo_positive_share_by_behaviour") is None else
+                        f"{shares(auc['demo_positive_share_by_behaviour'])}; "
+                        f"{shares(auc.get('demo_opening_positive_share_by_behaviour'))}") + " |")
     return "\n".join(lines)
 
 

@@ -42,8 +42,12 @@ def test_the_table_pools_seeds_and_pairs_conditions_on_states():
                                        "auc_opening_advantage_cross_fit_hasty": 0.1}
     labels = choices.labels_table(entries).splitlines()
     assert labels[2] == ("| oracle@s0 | 0 | oracle_strategy | mode | 50.0 (100.0; -30.0) / — / 50.0 (50.0; —) / — "
-                         "| 90.0% of 10 / — / — / — | 0.950 / — | — / — / 25.0% of 4 / — | 0.812 / 0.100 |")
-    assert labels[3].endswith("| 90.0% of 10 / — / — / — | 0.950 / — | — / — / — / — | — / — |")
+                         "| 90.0% of 10 / — / — / — | 0.950 / — | — / — / 25.0% of 4 / — | 0.812 / 0.100 | — |")
+    assert labels[3].endswith("| 90.0% of 10 / — / — / — | 0.950 / — | — / — / — / — | — / — | — |")
+    entries["oracle@s0"]["labels"] |= {"demo_positive_share_by_behaviour": {"direct": {"chunks": 8, "positive_share": 0.75}},
+                                       "demo_opening_positive_share_by_behaviour": {"direct": {"chunks": 2, "positive_share": 0.5}}}
+    assert choices.labels_table(entries).splitlines()[2].endswith(
+        "| 75.0% of 8 / — / — / —; 50.0% of 2 / — / — / — |")
 
 
 def test_the_mix_gives_each_behaviour_its_mean_return_under_the_paper_s_reward(tmp_path):
