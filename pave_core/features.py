@@ -31,6 +31,7 @@ from typing import Sequence
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import torch
 from safetensors.torch import load_file, save_file
@@ -251,6 +252,11 @@ class Features:
     frames: pa.Table
     targets_index: pa.Table
     shifted: torch.Tensor | None = None  # (F, K, N_v, d_v) when encoded with shift augmentation
+
+
+def training_demonstrations(frames: pa.Table) -> pa.Table:
+    """The demonstration frames a round trains on and labels: the expert's successful episodes."""
+    return frames.filter(pc.and_(pc.equal(frames["action_source"], "expert"), pc.equal(frames["outcome"], "success")))
 
 
 def load_features(artifact: Artifact) -> Features:

@@ -10,13 +10,13 @@ import json
 from pathlib import Path
 
 import polars as pl
-import pyarrow.compute as pc
+import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact
+from pave_core.artifacts import Artifact, ArtifactWriter, lineage_metadata, open_artifact
 from pave_core.diagnostics import advantage_diagnostics
 from pave_core.episodes.manifest import write_parquet
-from pave_core.features import FRAMES_FILE
+from pave_core.features import FRAMES_FILE, training_demonstrations
 from pave_core.labels import ADVANTAGES_FILE, DEMO_ADVANTAGES_FILE, DIAGNOSTICS_FILE, advantage_table
 from pave_core.models.config import CONFIG_FILE
 from pave_core.pool import pool_frames, pool_members
@@ -39,21 +39,14 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         return dest
     require_made_from(critic, pool)
     frames = pool_frames(members)
-    values = pq.read_table(critic.file(VALUES_FILE))
-    if values["episode_id"].to_pylist() != frames["episode_id"].to_pylist() or \
-            values["t"].to_pylist() != frames["t"].to_pylist():
-        raise StageError(f"{critic.path}/{VALUES_FILE}: rows do not match the pool's anchors")
+    values = _values_of(critic, VALUES_FILE, frames, "the pool's anchors")
     # eligibility needs the actor's whole chunk of H actions (the paper sets N = H = 20)
     chunk = json.loads(open_artifact(artifact_dir("actor", 0, data_root), kind="actor")
                        .file(CONFIG_FILE).read_text())["chunk_size"]
     if scored_demos:
-        demo_values = pq.read_table(critic.file(DEMO_VALUES_FILE))
-        demo_frames = pq.read_table(inputs[2].file(FRAMES_FILE))
-        demo_frames = demo_frames.filter(pc.equal(demo_frames["outcome"], "success"))
-        if demo_values["episode_id"].to_pylist() != demo_frames["episode_id"].to_pylist() or \
-                demo_values["t"].to_pylist() != demo_frames["t"].to_pylist():
-            raise StageError(f"{critic.path}/{DEMO_VALUES_FILE}: rows do not match the successful demonstrations' "
-                             f"anchors in {inputs[2].path}")
+        demo_frames = training_demonstrations(pq.read_table(inputs[2].file(FRAMES_FILE)))
+        demo_values = _values_of(critic, DEMO_VALUES_FILE, demo_frames,
+                                 f"the training demonstrations' anchors in {inputs[2].path}")
     tasks = set(frames["task"].to_pylist()) | (set(demo_frames["task"].to_pylist()) if scored_demos else set())
     horizon = {task: params.sim.task_horizon(task) for task in tasks}
 
@@ -75,3 +68,12 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
         print(f"{task}: {d['successes']}/{d['episodes']} episodes succeeded; chunk-advantage AUC against success "
               f"{d['auc_advantage_in_sample']} in-sample, {d['auc_advantage_cross_fit']} cross-fitted")
     return dest
+
+
+def _values_of(critic: Artifact, name: str, anchors: pa.Table, what: str) -> pa.Table:
+    """The critic's values file ``name``, refused unless its rows are ``anchors``' (episode, t) in order."""
+    values = pq.read_table(critic.file(name))
+    if values["episode_id"].to_pylist() != anchors["episode_id"].to_pylist() or \
+            values["t"].to_pylist() != anchors["t"].to_pylist():
+        raise StageError(f"{critic.path}/{name}: rows do not match {what}")
+    return values

@@ -20,7 +20,7 @@ from pave_core.episodes.manifest import write_parquet
 from pave_core.models.actor import load_actor
 from pave_core.models.critic import CriticConfig
 from pave_core.models.tokenizer import load_tokenizer
-from pave_core.features import load_features
+from pave_core.features import load_features, training_demonstrations
 from pave_core.pool import pool_anchors, pool_members
 from pave_core.train.critic import (calibration_table, frozen_state_tokens, score_outside_pool, score_pool,
                                     value_targets)
@@ -102,6 +102,5 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
 def _successful_demonstrations(demos: Artifact) -> tuple[pa.Table, torch.Tensor]:
     """The frames and cached current tokens of the demonstrations that train (successful ones)."""
     features = load_features(demos)
-    rows = np.flatnonzero(np.asarray(features.frames["outcome"].to_pylist()) == "success")
-    frames = features.frames.take(rows)
+    frames = training_demonstrations(features.frames)
     return frames, features.current[torch.tensor(frames["feature_row"].to_numpy())]

@@ -9,13 +9,12 @@ import json
 from pathlib import Path
 
 import polars as pl
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from pave_core.artifacts import ArtifactWriter, lineage_metadata, open_artifact, write_bytes_atomic
 from pave_core.diagnostics import label_diagnostics
 from pave_core.episodes.manifest import write_parquet
-from pave_core.features import FRAMES_FILE
+from pave_core.features import FRAMES_FILE, training_demonstrations
 from pave_core.labels import ADVANTAGES_FILE, DEMO_ADVANTAGES_FILE, DIAGNOSTICS_FILE, LABELS_FILE, label_table
 from stages.common import DATA_ROOT, StageError, artifact_dir, existing_output, require_made_from, stage_params
 
@@ -35,8 +34,7 @@ def run(round: int, params_file: Path, data_root: Path = DATA_ROOT) -> Path:
     require_made_from(advantages, pool)
     table = pq.read_table(advantages.file(ADVANTAGES_FILE))
     demo_frames = pq.read_table(demos.file(FRAMES_FILE))
-    experts = demo_frames.filter(pc.and_(pc.equal(demo_frames["action_source"], "expert"),
-                                         pc.equal(demo_frames["outcome"], "success")))
+    experts = training_demonstrations(demo_frames)
     hp = params.relabel
     demo_advantages = None
     if hp.demo_label == "critic":
